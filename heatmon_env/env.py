@@ -1,0 +1,300 @@
+"""PettingZoo parallel environment of multi-robot persistent monitoring."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec
+
+from . import bezier
+from .scenario import Scenario, load_scenario
+from .world import World
+
+__all__ = ["HeatMonitoringEnv", "parallel_env", "env"]
+
+F = NDArray[np.float64]
+_V_OBS = 5.0  # bound of observed velocities [m/s]; the plants stay well inside it
+
+
+class HeatMonitoringEnv(ParallelEnv):
+    """Persistent monitoring of POIs whose heat grows while unattended (Pagano et al.).
+
+    ## Model
+    The world (:class:`heatmon_env.world.World`) holds M POIs with heats ``xi``
+    following (4)-(6), (36), N robots (UAV double integrator (26)-(27), UGV unicycle
+    (29)-(30)) and the CBF-QP safety filter (22)-(25), (32)-(34). One ``step`` is one
+    control period ``control_dt``: each agent issues a reference cubic Bezier over the
+    horizon ``T_f``; the world samples it every ``physics_dt``, runs the tracker, the
+    safety QP and the plant, and integrates the heats with RK4 from the true positions.
+
+    ## Action space
+    ``action_mode="bezier"`` (default): ``Box(12,)``, the four world-frame control points
+    ``[c0, c1, c2, c3]`` flattened (x, y, z each; a UGV ignores z), bounded by the area
+    (8); actions outside are clipped. ``action_mode="velocity"``: ``Box(3,)``, a velocity
+    command ``(v_x, v_y, v_z)`` within the robot's limits, turned into the straight
+    curve ``c_p = p + (p / 3) T_f v`` from the current position.
+
+    ## Observation space
+    ``Box(9 + 3 M + 15 (N - 1),)`` float32, every entry bounded. For agent j, in order:
+
+    * own state: ``p`` (3), ``v`` (3), ``cos theta``, ``sin theta``, ``t / T`` (9);
+    * per POI i: ``mu_i - Pi p`` (2), ``xi_i`` (1);
+    * per other agent r (scenario order): ``p_r - p`` (3) and its last shared control
+      points relative to ``p`` (12).
+
+    The same information is given structured in ``infos[agent]`` (keys ``t``,
+    ``position``, ``velocity``, ``theta``, ``xi``, ``poi_xy``, ``control_points``,
+    ``others``: name -> ``{position, control_points}``), so model-based policies need
+    no decoding. ``state()`` gives the global state for centralised critics.
+
+    ## Rewards
+    Shared by all agents: ``-reward_scale * integral of xi^T H xi dt`` over the control
+    period (trapezoidal at ``physics_dt``), i.e. the stage cost of (7) times ``Delta t``.
+    ``infos[agent]["cost"]`` holds the unscaled integral; ``infos[agent]["safety"]``
+    the barrier minima over the period, QP interventions and failures.
+
+    ## Episode end
+    No termination. Truncation after ``duration / control_dt`` steps; agents are
+    removed in the step they finish.
+
+    ## Arguments
+    config : str, Path, dict or Scenario
+        The scenario (a YAML path, a mapping, or a validated scenario).
+    render_mode : {None, "rgb_array", "human"}
+        Matplotlib rendering (Agg canvas for "rgb_array"); nothing is set up when None.
+    action_mode : {"bezier", "velocity"}
+    **overrides
+        Scenario fields to replace, dotted for nested ones (``duration=10``).
+    """
+
+    metadata = {"name": "heatmon_v0", "render_modes": ["rgb_array", "human"], "render_fps": 20,
+                "is_parallelizable": True}
+
+    def __init__(
+        self,
+        config: "str | Path | dict | Scenario",
+        render_mode: str | None = None,
+        action_mode: str = "bezier",
+        **overrides: Any,
+    ) -> None:
+        self.scenario = load_scenario(config, **overrides)
+        if render_mode not in (None, "rgb_array", "human"):
+            raise ValueError(f"render_mode: must be None, 'rgb_array' or 'human', got {render_mode!r}")
+        if action_mode not in ("bezier", "velocity"):
+            raise ValueError(f"action_mode: must be 'bezier' or 'velocity', got {action_mode!r}")
+        self.render_mode = render_mode
+        self.action_mode = action_mode
+        self.world = World(self.scenario)
+        sc = self.scenario
+        self.possible_agents = list(sc.agent_names)
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        n, m = self.world.n, self.world.m
+        self.n_agents, self.n_pois = n, m
+        a = sc.area
+        self._lo = np.zeros(3)
+        self._hi = np.array([a.lx, a.ly, a.lz])
+        span = float(max(a.lx, a.ly, a.lz))
+        xi_lo, xi_hi = self._heat_bounds()
+        self._xi_bounds = (xi_lo, xi_hi)
+        own_lo = np.r_[self._lo, [-_V_OBS] * 3, -1, -1, 0]
+        own_hi = np.r_[self._hi, [_V_OBS] * 3, 1, 1, 1]
+        poi_lo = np.tile([-span, -span, xi_lo], m)
+        poi_hi = np.tile([span, span, xi_hi], m)
+        oth = np.full(15 * (n - 1), span)
+        self._obs_lo = np.r_[own_lo, poi_lo, -oth].astype(np.float32)
+        self._obs_hi = np.r_[own_hi, poi_hi, oth].astype(np.float32)
+        self._obs_spaces = {
+            ag: spaces.Box(self._obs_lo, self._obs_hi, dtype=np.float32)
+            for ag in self.possible_agents
+        }
+        team = self.world.team
+        self._act_spaces = {}
+        for j, ag in enumerate(self.possible_agents):
+            if action_mode == "bezier":
+                lo = np.tile(self._lo, 4).astype(np.float32)
+                hi = np.tile(self._hi, 4).astype(np.float32)
+            else:
+                vz = team.v_z_max[j] if team.is_uav[j] else 0.0
+                vm = team.v_xy_max[j]
+                hi = np.array([vm, vm, vz], np.float32)
+                lo = -hi
+            self._act_spaces[ag] = spaces.Box(lo, hi, dtype=np.float32)
+        st_lo = np.r_[np.tile(self._lo, n), [-_V_OBS] * (3 * n), [-np.pi] * n, [xi_lo] * m,
+                      [0.0] * (2 * m), 0.0]
+        st_hi = np.r_[np.tile(self._hi, n), [_V_OBS] * (3 * n), [np.pi] * n, [xi_hi] * m,
+                      np.tile(self._hi[:2], m), 1.0]
+        self.state_space = spaces.Box(st_lo.astype(np.float32), st_hi.astype(np.float32),
+                                      dtype=np.float32)
+        self._fig = None
+        self._np_random: np.random.Generator | None = None
+        self._last_step = None
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._act_spaces[agent]
+
+    def _heat_bounds(self) -> tuple[float, float]:
+        """Bounds every heat stays within over an episode.
+
+        ``h_r <= 2 K_r max_q q sech^2 q < 0.9 K_r`` and ``h_d <= 0`` while ``xi >= -K_d``,
+        so ``min(xi0, -K_d) <= xi <= max(xi0) + 0.9 K_r T``.
+        """
+        sc = self.scenario
+        hg = sc.heat
+        p = sc.pois
+        xi0 = np.asarray(p.xi0 if p.positions is not None else p.random.xi0, float)
+        lo = float(min(np.min(xi0), -np.max(hg.k_d))) - 1.0
+        hi = float(np.max(xi0) + 0.9 * np.max(hg.k_r) * sc.duration) + 1.0
+        return lo, hi
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict]]:
+        if seed is not None or self._np_random is None:
+            self._np_random, _ = gymnasium.utils.seeding.np_random(seed)
+        self.world.reset(self._np_random)
+        self.agents = list(self.possible_agents)
+        self._last_step = None
+        obs, infos = self._observe()
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        w = self.world
+        cp = w.control_points.copy()
+        for ag, act in actions.items():
+            j = self._index[ag]
+            space = self._act_spaces[ag]
+            a = np.clip(np.asarray(act, dtype=float).reshape(space.shape), space.low, space.high)
+            if self.action_mode == "bezier":
+                cp[j] = a.reshape(4, 3)
+            else:
+                cp[j] = bezier.constant_velocity(w.team.p[j], a, w.horizon)
+        # an agent that gives no action keeps its held reference (re-parameterised exactly)
+        missing = [self._index[ag] for ag in self.agents if ag not in actions]
+        for j in missing:
+            cp[j] = bezier.resample(w.control_points[j], self.scenario.control_dt, w.horizon)
+        res = w.step(cp)
+        self._last_step = res
+        reward = -self.scenario.reward_scale * res.cost
+        truncated = w.steps >= self.scenario.n_steps
+        obs, infos = self._observe()
+        agents = self.agents
+        rewards = {ag: float(reward) for ag in agents}
+        terms = {ag: False for ag in agents}
+        truncs = {ag: bool(truncated) for ag in agents}
+        if truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terms, truncs, infos
+
+    # ------------------------------------------------------------------ views
+    def _observe(self) -> tuple[dict, dict]:
+        w = self.world
+        team = w.team
+        p, v, th = team.p, team.v, team.theta
+        n, m = self.n_agents, self.n_pois
+        tfrac = min(w.t / self.scenario.duration, 1.0)
+        cs = np.column_stack([np.cos(th), np.sin(th)])
+        xi = np.clip(w.xi, *self._xi_bounds)
+        rel_poi = w.poi_xy[None, :, :] - p[None, :, :2].transpose(1, 0, 2)  # (N, M, 2)
+        cp = w.control_points
+        obs, infos = {}, {}
+        safety = self._safety_info()
+        xi_ro = w.xi.copy()
+        xi_ro.flags.writeable = False
+        poi_ro = w.poi_xy.copy()
+        poi_ro.flags.writeable = False
+        for ag in self.agents:
+            j = self._index[ag]
+            others = [r for r in range(n) if r != j]
+            parts = [p[j], np.clip(v[j], -_V_OBS, _V_OBS), cs[j], [tfrac],
+                     np.column_stack([rel_poi[j], xi]).ravel()]
+            if others:
+                rel_p = p[others] - p[j]
+                rel_c = (cp[others] - p[j]).reshape(len(others), 12)
+                parts.append(np.column_stack([rel_p, rel_c]).ravel())
+            o = np.concatenate(parts).astype(np.float32)
+            obs[ag] = np.clip(o, self._obs_lo, self._obs_hi)
+            infos[ag] = {
+                "t": w.t,
+                "position": p[j].copy(),
+                "velocity": v[j].copy(),
+                "theta": float(th[j]),
+                "xi": xi_ro,
+                "poi_xy": poi_ro,
+                "control_points": cp[j].copy(),
+                "others": {self.possible_agents[r]: {"position": p[r].copy(),
+                                                     "control_points": cp[r].copy()}
+                           for r in others},
+                "cost": self._last_step.cost if self._last_step else 0.0,
+                "safety": safety,
+            }
+        return obs, infos
+
+    def _safety_info(self) -> dict:
+        res = self._last_step
+        st = self.world.safety.stats
+        return {
+            "cbf_min": res.cbf_min if res else {},
+            "interventions": res.interventions.copy() if res else np.zeros(self.n_agents, int),
+            "qp_failures": res.qp_failures if res else 0,
+            "totals": st.as_dict(),
+        }
+
+    def state(self) -> NDArray[np.float32]:
+        """Global state: positions, velocities, headings, heats, POI centres, ``t / T``."""
+        w = self.world
+        s = np.concatenate([w.team.p.ravel(), np.clip(w.team.v, -_V_OBS, _V_OBS).ravel(),
+                            np.angle(np.exp(1j * w.team.theta)),
+                            np.clip(w.xi, *self._xi_bounds), w.poi_xy.ravel(),
+                            [min(w.t / self.scenario.duration, 1.0)]])
+        return np.clip(s.astype(np.float32), self.state_space.low, self.state_space.high)
+
+    # ------------------------------------------------------------------ render
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called with render_mode None: nothing to draw")
+            return None
+        from .render import draw_frame
+
+        if self._fig is None:
+            from .render import make_figure
+
+            self._fig = make_figure(self.render_mode)
+        frame = draw_frame(self._fig, self)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._fig is not None:
+            from .render import close_figure
+
+            close_figure(self._fig)
+            self._fig = None
+
+
+def parallel_env(
+    config: "str | Path | dict | Scenario", render_mode: str | None = None, **overrides: Any
+) -> HeatMonitoringEnv:
+    """Make the parallel environment (see :class:`HeatMonitoringEnv` for the arguments)."""
+    return HeatMonitoringEnv(config, render_mode=render_mode, **overrides)
+
+
+def env(config: "str | Path | dict | Scenario", render_mode: str | None = None, **overrides: Any):
+    """The same environment under PettingZoo's AEC API, through its converter."""
+    return parallel_to_aec(parallel_env(config, render_mode=render_mode, **overrides))
