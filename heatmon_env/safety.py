@@ -15,6 +15,12 @@ Barriers (other robots' velocities are unknown: their current positions only):
 * UAV (relative degree two): ``h_1 = h_dot + gamma_1 h`` (33) and
   ``h_1_dot >= -gamma_2 h_1^3`` (34), as printed (SPEC decision 6).
 * UGV point P (relative degree one): ``h_dot >= -gamma_1 h``.
+* Collision rows see only the other robot's current position, so ``h_dot`` is known
+  only through this robot's own part ``2 (p_i - p_j)^T v_i``. With
+  ``collision_sharing = rho`` each robot assumes the other closes in as fast as it does
+  (``h_dot ~ rho * own part``; reciprocal, rho = 2, the default) or not at all (rho = 1,
+  the paper's static-obstacle reading). With rho = 1, two robots flying head-on each
+  allow the full closing rate and together pass inside the safety distance.
 
 The QP is set up once; each call updates ``q``, the matrix values and the bounds in
 place. When the nominal input already satisfies every constraint it *is* the QP's
@@ -81,6 +87,7 @@ class SafetyFilter:
         self.d_safe = scenario.safety_distance
         self.g1 = np.array([r.safety.gamma1 for r in scenario.robots])
         self.g2 = np.array([r.safety.gamma2 for r in scenario.robots])
+        self.share = np.array([r.safety.collision_sharing for r in scenario.robots])
         self.zones_o = np.array([z.center for z in scenario.no_fly_zones], float).reshape(-1, 2)
         self.zones_d = np.array([z.radius for z in scenario.no_fly_zones], float)
         if self.robots.size == 0:
@@ -177,15 +184,16 @@ class SafetyFilter:
                 h = np.einsum("ij,ij->i", d, d) - self.d_safe**2
                 h_out.setdefault("collision", []).append((j, k, h))
                 cols = self.var0[j][:, None] + np.arange(3 if uav else 2)
+                rho = self.share[j]  # reciprocal: the other closes in as fast as this robot
                 if uav:
                     hd = 2.0 * np.einsum("ij,ij->i", d, v[j])
-                    h1 = hd + self.g1[j] * h  # (33)
+                    h1 = rho * hd + self.g1[j] * h  # (33) with h_dot ~ rho * own part
                     A[rows[:, None], cols] = -2.0 * d
                     ub[rows] = 2.0 * np.einsum("ij,ij->i", v[j], v[j]) + self.g1[j] * hd \
-                        + self.g2[j] * h1**3  # (34)
+                        + self.g2[j] / rho * h1**3  # (34), divided through by rho
                 else:
                     A[rows[:, None], cols] = -2.0 * d[:, :2]
-                    ub[rows] = self.g1[j] * h
+                    ub[rows] = self.g1[j] / rho * h
             # boundaries (24)
             for side, sign in (("lo", 1.0), ("hi", -1.0)):
                 rows, j, ax = self.groups[(side, uav)]
@@ -252,7 +260,7 @@ class SafetyFilter:
         self.stats.solves += 1
         self.solver.update(q=-x_nom, Ax=self.A[self._pat_rows, self._pat_cols],
                            l=self.lower, u=self.upper)
-        res = self.solver.solve()
+        res = self.solver.solve(raise_error=False)
         u = u_nom.copy()
         x = res.x
         viol = np.max(self.A @ x - self.upper) if x is not None and np.all(np.isfinite(x)) else 1.0

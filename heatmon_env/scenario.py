@@ -150,6 +150,9 @@ class SafetyConfig(_Strict):
     gamma1: float = Field(default=0.7, gt=0)
     gamma2: float = Field(default=0.7, gt=0)
     boundary_margin: float = Field(default=0.0, ge=0)
+    collision_sharing: float = Field(
+        default=2.0, ge=1.0, description="1: others static (paper); 2: reciprocal (default)"
+    )
 
 
 class NMPCConfig(_Strict):

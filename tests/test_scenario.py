@@ -1,0 +1,102 @@
+"""Scenario validation: every bad input gets an error naming the field and the range."""
+
+import glob
+
+import pytest
+import yaml
+
+from heatmon_env import ScenarioError, load_scenario
+
+
+def base() -> dict:
+    with open("configs/single_uav.yaml") as fh:
+        return yaml.safe_load(fh)
+
+
+@pytest.mark.parametrize("path", sorted(glob.glob("configs/*scenario*.yaml")) +
+                         sorted(glob.glob("configs/*uav*.yaml")))
+def test_configs_load(path):
+    sc = load_scenario(path)
+    assert sc.n_substeps == 10 and sc.control_dt == 0.05 and sc.horizon == 1.5
+
+
+def test_paper_parameters_single_uav():
+    sc = load_scenario("configs/single_uav.yaml")
+    r = sc.robots[0]
+    assert (sc.area.lx, sc.area.ly, sc.area.lz) == (2.5, 4.5, 3.0)
+    assert (r.a_max, r.v_xy_max, r.K1, r.K2) == (2.0, 0.7, 50.0, 10.0)
+    assert (r.nmpc.k_z, r.nmpc.k_v, r.nmpc.k_u, r.nmpc.k_r) == (1.0, 0.2, 0.0, 0.0)
+    assert r.nmpc.acc_continuity
+    h = sc.heat
+    assert (h.sigma_min, h.sigma_max, h.k_r, h.k_d, h.k_sigma) == (0.1, 0.5, 1.0, 1.0, 0.314)
+    assert sc.pois.xi0 == 5.0 and sc.duration == 150.0 and sc.pois.count == 5
+
+
+def test_overrides_dotted():
+    sc = load_scenario("configs/three_uav_kd1.yaml", **{"heat.k_d": 0.0, "duration": 10})
+    assert sc.heat.k_d == 0.0 and sc.duration == 10
+    sc = load_scenario("configs/campaign_scenario.yaml", **{"pois.random.count": 7})
+    assert sc.pois.count == 7
+
+
+def _mutate(path: str, value):
+    d = base()
+    node = d
+    keys = path.split(".")
+    for k in keys[:-1]:
+        node = node[int(k)] if isinstance(node, list) else node[k]
+    last = keys[-1]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
+    return d
+
+
+BAD = [
+    ("heat.sigma_min", -0.1, r"heat\.sigma_min: must be > 0"),
+    ("heat.sigma_max", 0.05, r"heat\.sigma_max: must be >= heat\.sigma_min"),
+    ("pois.positions", [], r"M = 0"),
+    ("pois.positions.0", [3.0, 0.5], r"pois\.positions\[0\]: must lie in the area"),
+    ("robots.0.start", [5.0, 1.0, 1.0], r"robots\[0\]\.start: must lie in the area"),
+    ("heat.k_d", [1.0, 1.0], r"heat\.k_d: needs one value per POI \(5\)"),
+    ("physics_dt", 0.03, r"physics_dt: must divide control_dt"),
+    ("robots.0.a_max", "fast", r"robots\.0\.a_max"),
+    ("robots.0.kind", "boat", r"robots\.0"),
+    ("control_dt", -1.0, r"control_dt: Input should be greater than 0"),
+]
+
+
+@pytest.mark.parametrize("path,value,pattern", BAD)
+def test_bad_input_names_field(path, value, pattern):
+    with pytest.raises(ScenarioError, match=pattern):
+        load_scenario(_mutate(path, value))
+
+
+def test_unknown_key():
+    d = base()
+    d["robots"][0]["wings"] = 4
+    with pytest.raises(ScenarioError, match=r"robots\.0\.wings: unknown key"):
+        load_scenario(d)
+    d = base()
+    d["colour"] = "red"
+    with pytest.raises(ScenarioError, match=r"colour: unknown key"):
+        load_scenario(d)
+
+
+def test_start_or_poi_in_no_fly_zone():
+    d = base()
+    d["no_fly_zones"] = [{"center": [1.25, 0.4], "radius": 0.3}]
+    with pytest.raises(ScenarioError, match=r"robots\[0\]\.start: lies inside no_fly_zones\[0\]"):
+        load_scenario(d)
+    d = base()
+    d["no_fly_zones"] = [{"center": [2.0, 4.0], "radius": 0.3}]
+    with pytest.raises(ScenarioError, match=r"pois\.positions\[4\]: lies inside no_fly_zones"):
+        load_scenario(d)
+    d["no_fly_zones"][0]["covers_pois"] = True  # the paper's V-A occlusion test
+    assert load_scenario(d).no_fly_zones[0].radius == 0.3
+
+
+def test_missing_file():
+    with pytest.raises(ScenarioError, match="file not found"):
+        load_scenario("configs/nope.yaml")
