@@ -138,7 +138,7 @@ class Team:
                 self.p[g] = pg + dt * vg + 0.5 * dt * dt * ug  # (26)
                 self.v[g] = vg + dt * ug
             else:
-                ug = np.clip(u, -a_max, a_max)  # (25)
+                ug = np.minimum(np.maximum(u, -a_max), a_max)  # (25)
                 mid[:] = self.p + 0.5 * dt * self.v + 0.125 * dt * dt * ug
                 self.p += dt * self.v + 0.5 * dt * dt * ug  # (26)
                 self.v += dt * ug

@@ -155,12 +155,14 @@ class SafetyFilter:
         self._vars = [np.arange(self.var0[j], self.var0[j] + dims[j]) for j in self.robots]
         self._flat_robot = np.concatenate([np.full(dims[j], j) for j in self.robots])
         self._flat_comp = np.concatenate([np.arange(dims[j]) for j in self.robots])
+        self._A_scaled = self.A.copy()
+        self._u_scaled = self.upper.copy()
         self.solver = osqp.OSQP()
         A0 = sp.csc_matrix((np.ones(pattern.nnz), pattern.indices, pattern.indptr),
                            shape=pattern.shape)
         self.solver.setup(
             sp.eye(self.n_var, format="csc"), np.zeros(self.n_var), A0, self.lower, self.upper,
-            verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=4000,
+            verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=True, max_iter=4000,
             warm_starting=True,
         )
         self.h_last: dict[str, F] = {}
@@ -258,8 +260,17 @@ class SafetyFilter:
             u[self._flat_robot, self._flat_comp] = x_box
             return u, h
         self.stats.solves += 1
-        self.solver.update(q=-x_nom, Ax=self.A[self._pat_rows, self._pat_cols],
-                           l=self.lower, u=self.upper)
+        # Conditioning, without changing the solution: rows that cannot bind inside the
+        # box (b_r >= max over the box of a_r^T u) are dropped, the others are normalised.
+        nc = self.n_cbf
+        a_c, b_c = self.A[:nc], self.upper[:nc]
+        norm = np.sqrt(np.einsum("ij,ij->i", a_c, a_c))
+        redundant = b_c >= np.abs(a_c) @ self._box
+        scale = np.where(norm > 0, norm, 1.0)
+        self._A_scaled[:nc] = a_c / scale[:, None]
+        self._u_scaled[:nc] = np.where(redundant, np.inf, b_c / scale)
+        self.solver.update(q=-x_nom, Ax=self._A_scaled[self._pat_rows, self._pat_cols],
+                           u=self._u_scaled)
         res = self.solver.solve(raise_error=False)
         u = u_nom.copy()
         x = res.x

@@ -42,12 +42,12 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
     Returns
     -------
     casadi.Function
-        ``(xi0[m], pos[2, n*(2 n_sub + 1)], poi[2, m], gains[6, m], h[m]) -> (xi[m, n_sub],
-        cost)``. ``pos`` holds the robots' planar positions at the start, middle and
-        end of each physics step (column ``t * n + j``); ``gains`` rows are
-        ``k_r, k_d, k_sigma, sigma_min, sigma_max, l_max``; ``cost`` is the trapezoidal
-        integral of ``xi^T H xi`` over the period. Same equations as
-        :func:`heatmon_env.heat.heat_rate`.
+        ``z -> [xi_end (m), cost]`` with the packed input ``z = [xi0 (m), pos (2, n (2 n_sub
+        + 1)), poi (2, m), gains (6, m), h (m)]``, each block in column-major order.
+        ``pos`` holds the robots' planar positions at the start, middle and end of each
+        physics step (column ``t * n + j``); ``gains`` rows are ``k_r, k_d, k_sigma,
+        sigma_min, sigma_max, l_max``; ``cost`` is the trapezoidal integral of
+        ``xi^T H xi`` over the period. Same equations as :func:`heatmon_env.heat.heat_rate`.
     """
     xi0 = ca.SX.sym("xi0", m)
     pos = ca.SX.sym("pos", 2, n * (2 * n_sub + 1))
@@ -96,8 +96,17 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
         c_prev = c
         geo0 = geo_end
         out.append(xi)
-    return ca.Function("heat_period", [xi0, pos, poi, g, hw], [ca.horzcat(*out), cost],
-                       ["xi0", "pos", "poi", "gains", "h"], ["xi", "cost"])
+    f = ca.Function("heat_period", [xi0, pos, poi, g, hw], [ca.horzcat(*out), cost],
+                    ["xi0", "pos", "poi", "gains", "h"], ["xi", "cost"])
+    # one packed input and output: a CasADi call's overhead grows with its argument count
+    z = ca.SX.sym("z", m + 2 * n * (2 * n_sub + 1) + 2 * m + 6 * m + m)
+    args, off = [], 0
+    for sym in (xi0, pos, poi, g, hw):
+        k = sym.numel()
+        args.append(ca.reshape(z[off:off + k], sym.size1(), sym.size2()))
+        off += k
+    xi_out, cost_out = f(*args)
+    return ca.Function("heat_period_packed", [z], [ca.vertcat(xi_out[:, -1], cost_out)])
 
 
 @dataclass
@@ -154,6 +163,10 @@ class World:
             self.poi_xy, sc.area.lx, sc.area.ly)
         for i, v in enumerate((hg.k_r, hg.k_d, hg.k_sigma, hg.sigma_min, hg.sigma_max, l_max)):
             self.gains[i] = np.broadcast_to(np.asarray(v, float), (self.m,))
+        n_pos = 2 * self.n * (2 * self.n_sub + 1)
+        self._z_static = self.m + n_pos
+        self._z = np.concatenate([self.xi, np.zeros(n_pos), self.poi_xy.ravel(),
+                                  self.gains.T.ravel(), self.h_weights])
         self.team.reset()
         self.safety.reset()
         self.control_points = bezier.hold(self.team.p)  # Algorithm 1, line 1
@@ -197,9 +210,12 @@ class World:
             mid = team.integrate(u, self.dt)
             pos[2 * k + 1] = mid[:, :2]
             pos[2 * k + 2] = team.p[:, :2]
-        xi, cost = self._heat(self.xi, pos.reshape(-1, 2).T, self.poi_xy.T, self.gains,
-                              self.h_weights)
-        self.xi = np.asarray(xi)[:, -1].copy()
+        z = self._z
+        z[: self.m] = self.xi
+        z[self.m:self._z_static] = pos.ravel()  # column t*n+j of pos^T, column-major
+        out = self._heat(z).full().ravel()
+        self.xi = out[: self.m].copy()
+        cost = out[self.m]
         self.t = (self.steps + 1) * self.scenario.control_dt
         self.steps += 1
         return StepResult(float(cost), cbf_min, inter, self.safety.stats.failures - fails0)

@@ -1,0 +1,80 @@
+"""Env-steps per second with random actions, beside mpe2's simple_spread_v3.
+
+Run: ``.venv/bin/python bench/env_throughput.py [--steps 3000] [--repeats 3]``.
+
+Measures heatmon's parallel env with 1 and 3 UAVs, safety layer on and off (random
+Bezier actions inside the area), and mpe2's ``simple_spread_v3`` (N = 3, continuous
+actions) in the same process, interleaved, best of ``--repeats``. Writes
+``bench/results/env_throughput.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import heatmon_env
+
+
+def _scenario(n: int, safety: bool) -> dict:
+    starts = [[1.0, 1.0, 1.0], [3.0, 3.0, 1.0], [5.0, 1.5, 1.0]]
+    return {
+        "name": f"bench_{n}uav",
+        "area": {"lx": 6.0, "ly": 6.0, "lz": 3.0},
+        "duration": 1e6,
+        "pois": {"random": {"count": 5, "region": [[1, 5], [1, 5]], "xi0": [0, 10]}},
+        "robots": [{"kind": "uav", "start": starts[j], "safety": {"enabled": safety}}
+                   for j in range(n)],
+    }
+
+
+def time_env(env, steps: int, seed: int = 0) -> float:
+    env.reset(seed=seed)
+    agents = list(env.agents)
+    spaces = {a: env.action_space(a) for a in agents}
+    for i, a in enumerate(agents):
+        spaces[a].seed(seed + i)
+    acts = [{a: spaces[a].sample() for a in agents} for _ in range(steps)]
+    t0 = time.perf_counter()
+    for k in range(steps):
+        env.step(acts[k])
+    return steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    from mpe2 import simple_spread_v3
+
+    cases = {
+        "mpe2 simple_spread_v3 N=3": lambda: simple_spread_v3.parallel_env(
+            N=3, continuous_actions=True, max_cycles=10**9),
+    }
+    for n in (1, 3):
+        for safety in (True, False):
+            cases[f"heatmon {n} UAV safety {'on' if safety else 'off'}"] = (
+                lambda n=n, s=safety: heatmon_env.parallel_env(_scenario(n, s)))
+    best = {k: 0.0 for k in cases}
+    envs = {k: make() for k, make in cases.items()}
+    for r in range(args.repeats):
+        for k, env in envs.items():
+            best[k] = max(best[k], time_env(env, args.steps, seed=r))
+    ref = best["mpe2 simple_spread_v3 N=3"]
+    print(f"{'case':36s} {'steps/s':>10s} {'vs mpe2':>8s}")
+    for k, v in best.items():
+        print(f"{k:36s} {v:10.0f} {v / ref:8.2f}x")
+    out = Path(__file__).parent / "results" / "env_throughput.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps({"steps": args.steps, "repeats": args.repeats,
+                               "steps_per_s": best}, indent=2))
+    print(f"written {out}")
+
+
+if __name__ == "__main__":
+    main()
