@@ -5,7 +5,8 @@ Run: ``.venv/bin/python bench/env_throughput.py [--steps 3000] [--repeats 3]``.
 Measures heatmon's parallel env with 1 and 3 UAVs, safety layer on and off (random
 Bezier actions inside the area), and mpe2's ``simple_spread_v3`` (N = 3, continuous
 actions) in the same process, interleaved, best of ``--repeats``. Writes
-``bench/results/env_throughput.json``.
+``bench/results/env_throughput.json`` (with the safety layer's counters: QPs solved, and
+how many of them needed OSQP rather than the exact per-robot solution).
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
 
 import heatmon_env
 
@@ -65,6 +65,10 @@ def main() -> None:
     for r in range(args.repeats):
         for k, env in envs.items():
             best[k] = max(best[k], time_env(env, args.steps, seed=r))
+    qp = {k: {"solves": env.world.safety.stats.solves,
+              "osqp_solves": env.world.safety.stats.osqp_solves,
+              "failures": env.world.safety.stats.failures}
+          for k, env in envs.items() if k.startswith("heatmon") and "safety on" in k}
     ref = best["mpe2 simple_spread_v3 N=3"]
     print(f"{'case':36s} {'steps/s':>10s} {'vs mpe2':>8s}")
     for k, v in best.items():
@@ -72,7 +76,7 @@ def main() -> None:
     out = Path(__file__).parent / "results" / "env_throughput.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"steps": args.steps, "repeats": args.repeats,
-                               "steps_per_s": best}, indent=2))
+                               "steps_per_s": best, "safety_qp_last_repeat": qp}, indent=2))
     print(f"written {out}")
 
 

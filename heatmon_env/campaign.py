@@ -39,38 +39,40 @@ import sqlite3
 import sys
 import time
 import traceback
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
 
 __all__ = [
+    "METRICS",
     "CampaignError",
     "ControllerSpec",
-    "Design",
-    "load_design",
-    "paired_seed",
-    "build_tasks",
-    "run_one",
-    "ResultStore",
-    "ProcessExecutor",
     "DaskExecutor",
+    "Design",
     "InlineExecutor",
-    "make_executor",
-    "prepare_out",
-    "run_campaign",
-    "load_results",
-    "METRICS",
-    "ks_per_cell",
-    "two_way_anova",
-    "anova_table",
-    "simple_main_effects",
-    "describe_cells",
-    "paper_findings",
+    "ProcessExecutor",
+    "ResultStore",
     "analyze",
+    "anova_table",
+    "build_tasks",
+    "describe_cells",
+    "ks_per_cell",
+    "load_design",
+    "load_results",
+    "make_executor",
+    "paired_seed",
+    "paper_findings",
+    "prepare_out",
     "register",
+    "run_campaign",
+    "run_one",
+    "simple_main_effects",
+    "two_way_anova",
 ]
 
 METRICS = ("T_f", "T_n", "T_o", "V")
@@ -429,12 +431,17 @@ def _solver_stats(policy_stats: dict) -> dict:
             continue
         for key, val in st.items():
             if isinstance(val, (list, tuple, np.ndarray)):
-                arr = np.asarray(val, dtype=float).ravel() if len(val) else np.zeros(0)
-                if "time" in key and arr.size:
+                try:
+                    arr = np.asarray(val, dtype=float).ravel()
+                except (TypeError, ValueError):
+                    continue  # e.g. solver status strings
+                if "time" in key:
                     times.extend(arr[np.isfinite(arr)].tolist())
-                elif "fail" in key and arr.size:
+                elif "fail" in key:
                     failures += int(np.sum(arr))
                     found_fail = True
+                elif arr.size:
+                    scalars[f"{agent}.{key}_mean"] = float(np.mean(arr))
             elif isinstance(val, (bool, int, float, np.integer, np.floating, str)) or val is None:
                 v = val.item() if isinstance(val, np.generic) else val
                 scalars[f"{agent}.{key}"] = v
@@ -460,7 +467,7 @@ def run_one(task: dict) -> dict:
     ``seed`` and computes the Sec. VII metrics (SPEC decision 9). An exception in the run is
     recorded in the row's ``error`` column; the campaign goes on.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row: dict[str, Any] = {k: task[k] for k in ("run_id", "task_hash", "controller", "policy",
                                                  "M", "replicate", "seed", "duration")}
     row.update(host=socket.gethostname(), pid=os.getpid(), error=None)
@@ -471,14 +478,11 @@ def run_one(task: dict) -> dict:
             raise RuntimeError(f"injected failure of {task['run_id']} ({FAIL_ENV})")
         simulate = _resolve(task["simulate"])
         compute_metrics = _resolve(task["metrics"])
-        policy = task["policy"]
-        if task.get("policy_kwargs"):
-            from agents.base import make_policy
-
-            agents = [r["name"] for r in task["scenario"]["robots"]]
-            policy = make_policy(task["policy"], agents, **task["policy_kwargs"])
-        traj = simulate(task["scenario"], policy, duration=task["duration"], seed=task["seed"],
-                        progress=False)
+        kwargs = {"policy_kwargs": task["policy_kwargs"]} if task.get("policy_kwargs") else {}
+        traj = simulate(task["scenario"], task["policy"], duration=task["duration"],
+                        seed=task["seed"], progress=False, **kwargs)
+        if getattr(traj, "interrupted", False):
+            raise RuntimeError("run interrupted before the end (KeyboardInterrupt)")
         p = np.asarray(traj.p, float)
         v = np.asarray(traj.v, float)
         t = np.asarray(traj.t, float)
@@ -486,9 +490,9 @@ def run_one(task: dict) -> dict:
                                   task["radius"])
         for k in METRICS:
             row[k] = float(metrics[k])
-        row.update({k: v_ for k, v_ in _solver_stats(getattr(traj, "policy_stats", {})).items()
-                    if k != "stats"})
-        stats = _solver_stats(getattr(traj, "policy_stats", {}))["stats"]
+        solver = _solver_stats(getattr(traj, "policy_stats", {}))
+        stats = solver.pop("stats")
+        row.update(solver)
         inter = np.asarray(getattr(traj, "interventions", np.zeros((0, 1))), float)
         qpf = np.asarray(getattr(traj, "qp_failures", np.zeros(0)), float)
         row["safety_interventions"] = int(inter.sum()) if inter.size else 0
@@ -501,17 +505,19 @@ def run_one(task: dict) -> dict:
         row["stats_json"] = json.dumps(stats, default=_json_default, sort_keys=True)
         if task.get("trajectory_path"):
             path = Path(task["trajectory_path"])
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
-            np.savez_compressed(tmp, t=t, p=p, v=v, xi=np.asarray(traj.xi, float),
-                                cost=np.asarray(traj.cost, float),
-                                poi_xy=np.asarray(traj.poi_xy, float),
-                                interventions=inter, qp_failures=qpf)
-            os.replace(tmp, path)
-    except Exception as err:  # a failed run is a row, not the end of the campaign
+            if hasattr(traj, "save"):  # rollout.Trajectory: atomic npz, Trajectory.load reads it
+                traj.save(path)
+            else:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
+                np.savez_compressed(tmp, t=t, p=p, v=v, xi=np.asarray(traj.xi, float),
+                                    poi_xy=np.asarray(traj.poi_xy, float))
+                os.replace(tmp, path)
+    except Exception as err:  # noqa: BLE001 - a failed run is a row, not the end
         tb = traceback.format_exc(limit=6)
         row["error"] = f"{type(err).__name__}: {err}\n{tb}"[-4000:]
     row["wall_time"] = time.perf_counter() - t0
+    row["cpu_time"] = time.process_time() - c0
     row["finished_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     return row
 
@@ -532,7 +538,7 @@ COLUMNS: dict[str, str] = {
     "solve_count": "INTEGER", "solver_failures": "INTEGER",
     "safety_interventions": "INTEGER", "safety_intervention_rate": "REAL",
     "qp_failures": "INTEGER", "v_xy_peak": "REAL", "cost": "REAL",
-    "sim_wall_time": "REAL", "wall_time": "REAL",
+    "sim_wall_time": "REAL", "wall_time": "REAL", "cpu_time": "REAL",
     "host": "TEXT", "pid": "INTEGER", "finished_at": "TEXT",
     "error": "TEXT", "stats_json": "TEXT",
 }
@@ -586,10 +592,10 @@ class ResultStore:
     def close(self) -> None:
         self.conn.close()
 
-    def __enter__(self) -> "ResultStore":
+    def __enter__(self) -> ResultStore:  # noqa: PYI034
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -622,10 +628,10 @@ class _Executor:
     def close(self) -> None:
         pass
 
-    def __enter__(self) -> "_Executor":
+    def __enter__(self) -> _Executor:  # noqa: PYI034
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -830,7 +836,7 @@ def run_campaign(
         for fut in ex.as_completed(list(futures)):
             try:
                 row = fut.result()
-            except Exception as err:  # worker died / cluster lost the task: not stored
+            except Exception as err:  # noqa: BLE001 - worker died / task lost: not stored
                 lost += 1
                 if lost <= 5:
                     print(f"\n[campaign] run {futures[fut]['run_id']} lost"
@@ -998,6 +1004,11 @@ def simple_main_effects(df, metric: str, a: str = "controller", b: str = "M",
     rows = []
 
     def compare(g, factor, la, lb, paired):
+        with warnings.catch_warnings():  # (near-)constant cells: scipy warns, p is NaN or 1
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return _compare(g, factor, la, lb, paired)
+
+    def _compare(g, factor, la, lb, paired):
         xa = g[g[factor] == la]
         xb = g[g[factor] == lb]
         if paired:
@@ -1217,7 +1228,7 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict:
               f" {design.get('duration')} s, base seed {design.get('base_seed')}, coverage"
               f" radius {design.get('radius')} m. Runs analysed: {len(df)} of {n_design}"
               f" ({n_err} errored, {n_design - len(allrows)} missing).")
-    ks_fail = ks[ks["normal"] == False]  # noqa: E712
+    ks_fail = ks[ks["normal"] == False]
     ks_note = (f"{len(ks) - len(ks_fail)} of {len(ks)} cells pass the one-sample KS test at"
                f" {alpha}" + (": failing " + ", ".join(
                    f"{r.controller}/M={r.M}/{r.metric}" for r in ks_fail.itertuples())
@@ -1226,13 +1237,14 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict:
         ("Design", header, None),
         ("Cell descriptives", None, desc),
         ("Normality (Kolmogorov-Smirnov per cell)", ks_note, ks),
-        ("Two-way ANOVA with interaction (type II)", "F and p of controller, M and their"
-         " interaction per metric.", anova),
-        ("Simple main effects (Holm-corrected per metric)", "Controllers compared within each"
-         " M (paired t-test on the shared scenarios), M levels within each controller (Welch"
-         " t-test).", effects),
-        ("Sec. VII findings checked", "Paper: NMPC lower V than PTF at M = 7 and 9, T_o equal"
-         " or better; V similar at M = 5 by tuning.", findings),
+        ("Two-way ANOVA with interaction (type II)",
+         "F and p of controller, M and their interaction per metric.", anova),
+        ("Simple main effects (Holm-corrected per metric)",
+         ("Controllers compared within each M (paired t-test on the shared scenarios), M"
+          " levels within each controller (Welch t-test)."), effects),
+        ("Sec. VII findings checked",
+         ("Paper: NMPC lower V than PTF at M = 7 and 9, T_o equal or better; V similar at"
+          " M = 5 by tuning."), findings),
         ("Solver and safety statistics", None, solver),
     ]
     md = [f"# Campaign report: {design.get('name', out.name)}", ""]
@@ -1335,3 +1347,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("--alpha", type=float, default=0.05, help="significance level")
     a.add_argument("--no-figures", action="store_true", help="tables only")
     a.set_defaults(func=_cmd_analyze)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m heatmon_env.campaign {campaign,analyze} ...`` (same as ``heatmon ...``)."""
+    parser = argparse.ArgumentParser(prog="heatmon", description="Sec. VII campaign")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -85,7 +85,8 @@ class HeatMonitoringEnv(ParallelEnv):
     ) -> None:
         self.scenario = load_scenario(config, **overrides)
         if render_mode not in (None, "rgb_array", "human"):
-            raise ValueError(f"render_mode: must be None, 'rgb_array' or 'human', got {render_mode!r}")
+            raise ValueError(
+                f"render_mode: must be None, 'rgb_array' or 'human', got {render_mode!r}")
         if action_mode not in ("bezier", "velocity"):
             raise ValueError(f"action_mode: must be 'bezier' or 'velocity', got {action_mode!r}")
         self.render_mode = render_mode
@@ -96,6 +97,10 @@ class HeatMonitoringEnv(ParallelEnv):
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         n, m = self.world.n, self.world.m
+        # other agents of each agent, scenario order: (N, N - 1)
+        self._others_idx = np.array([[r for r in range(n) if r != j] for j in range(n)],
+                                    int).reshape(n, n - 1)
+        self._obs_plus, self._obs_minus = self._observation_index(n, m)
         self.n_agents, self.n_pois = n, m
         a = sc.area
         self._lo = np.zeros(3)
@@ -126,6 +131,9 @@ class HeatMonitoringEnv(ParallelEnv):
                 hi = np.array([vm, vm, vz], np.float32)
                 lo = -hi
             self._act_spaces[ag] = spaces.Box(lo, hi, dtype=np.float32)
+        b_lo = np.tile(self._lo, 4).astype(np.float32).astype(float)
+        b_hi = np.tile(self._hi, 4).astype(np.float32).astype(float)
+        self._bezier_bounds = (b_lo, b_hi)  # the Box bounds of every Bezier action
         st_lo = np.r_[np.tile(self._lo, n), [-_V_OBS] * (3 * n), [-np.pi] * n, [xi_lo] * m,
                       [0.0] * (2 * m), 0.0]
         st_hi = np.r_[np.tile(self._hi, n), [_V_OBS] * (3 * n), [np.pi] * n, [xi_hi] * m,
@@ -135,6 +143,37 @@ class HeatMonitoringEnv(ParallelEnv):
         self._fig = None
         self._np_random: np.random.Generator | None = None
         self._last_step = None
+
+    @staticmethod
+    def _observation_index(n: int, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Gather indices of every agent's observation (layout in the class docstring).
+
+        Observations are ``src[plus] - src[minus]`` with ``src = [p (3 N), v (3 N),
+        cos theta (N), sin theta (N), t / T, mu (2 M), xi (M), control points (12 N), 0]``.
+        """
+        P, V, C, S, T = 0, 3 * n, 6 * n, 7 * n, 8 * n
+        MU = 8 * n + 1
+        XI = MU + 2 * m
+        CP = XI + m
+        Z = CP + 12 * n
+        plus, minus = [], []
+        for j in range(n):
+            pl = [P + 3 * j + d for d in range(3)] + [V + 3 * j + d for d in range(3)]
+            pl += [C + j, S + j, T]
+            mi = [Z] * 9
+            for i in range(m):
+                pl += [MU + 2 * i, MU + 2 * i + 1, XI + i]
+                mi += [P + 3 * j, P + 3 * j + 1, Z]
+            for r in range(n):
+                if r == j:
+                    continue
+                pl += [P + 3 * r + d for d in range(3)]
+                mi += [P + 3 * j + d for d in range(3)]
+                pl += [CP + 12 * r + 3 * c + d for c in range(4) for d in range(3)]
+                mi += [P + 3 * j + d for c in range(4) for d in range(3)]
+            plus.append(pl)
+            minus.append(mi)
+        return np.array(plus, int), np.array(minus, int)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -176,6 +215,32 @@ class HeatMonitoringEnv(ParallelEnv):
             raise RuntimeError("step() called on a finished episode: call reset() first")
         w = self.world
         cp = w.control_points.copy()
+        if not self._bezier_actions(actions, cp):
+            self._actions_one_by_one(actions, cp)
+        # an agent that gives no action keeps its held reference (re-parameterised exactly)
+        missing = [self._index[ag] for ag in self.agents if ag not in actions]
+        for j in missing:
+            cp[j] = bezier.resample(w.control_points[j], self.scenario.control_dt, w.horizon)
+        res = w.step(cp)
+        return self._finish_step(res)
+
+    def _bezier_actions(self, actions: dict[str, Any], cp: F) -> bool:
+        """All agents' Bezier actions at once; False when the one-by-one path is needed."""
+        if self.action_mode != "bezier" or len(actions) != self.n_agents:
+            return False
+        try:
+            js = [self._index[ag] for ag in actions]
+            a = np.array(list(actions.values()), dtype=float)
+        except (KeyError, ValueError, TypeError):
+            return False
+        if a.size != 12 * self.n_agents or a.shape[0] != self.n_agents:
+            return False
+        lo, hi = self._bezier_bounds
+        cp[js] = np.minimum(np.maximum(a.reshape(self.n_agents, 12), lo), hi).reshape(-1, 4, 3)
+        return True
+
+    def _actions_one_by_one(self, actions: dict[str, Any], cp: F) -> None:
+        w = self.world
         for ag, act in actions.items():
             j = self._index[ag]
             space = self._act_spaces[ag]
@@ -184,11 +249,9 @@ class HeatMonitoringEnv(ParallelEnv):
                 cp[j] = a.reshape(4, 3)
             else:
                 cp[j] = bezier.constant_velocity(w.team.p[j], a, w.horizon)
-        # an agent that gives no action keeps its held reference (re-parameterised exactly)
-        missing = [self._index[ag] for ag in self.agents if ag not in actions]
-        for j in missing:
-            cp[j] = bezier.resample(w.control_points[j], self.scenario.control_dt, w.horizon)
-        res = w.step(cp)
+
+    def _finish_step(self, res: Any) -> tuple[dict, dict, dict, dict, dict]:
+        w = self.world
         self._last_step = res
         reward = -self.scenario.reward_scale * res.cost
         truncated = w.steps >= self.scenario.n_steps
@@ -208,29 +271,26 @@ class HeatMonitoringEnv(ParallelEnv):
         w = self.world
         team = w.team
         p, v, th = team.p, team.v, team.theta
-        n, m = self.n_agents, self.n_pois
         tfrac = min(w.t / self.scenario.duration, 1.0)
-        cs = np.column_stack([np.cos(th), np.sin(th)])
-        xi = np.clip(w.xi, *self._xi_bounds)
-        rel_poi = w.poi_xy[None, :, :] - p[None, :, :2].transpose(1, 0, 2)  # (N, M, 2)
         cp = w.control_points
+        # every agent's observation in one gather; velocities and heats are bounded by
+        # the final clip to the observation space (the same values as clipping first)
+        src = np.concatenate([p.ravel(), v.ravel(), np.cos(th), np.sin(th), [tfrac],
+                              w.poi_xy.ravel(), w.xi, cp.ravel(), [0.0]])
+        all_obs = (src[self._obs_plus] - src[self._obs_minus]).astype(np.float32)
+        np.minimum(np.maximum(all_obs, self._obs_lo, out=all_obs), self._obs_hi, out=all_obs)
         obs, infos = {}, {}
         safety = self._safety_info()
         xi_ro = w.xi.copy()
         xi_ro.flags.writeable = False
         poi_ro = w.poi_xy.copy()
         poi_ro.flags.writeable = False
+        cost = self._last_step.cost if self._last_step else 0.0
+        names = self.possible_agents
         for ag in self.agents:
             j = self._index[ag]
-            others = [r for r in range(n) if r != j]
-            parts = [p[j], np.clip(v[j], -_V_OBS, _V_OBS), cs[j], [tfrac],
-                     np.column_stack([rel_poi[j], xi]).ravel()]
-            if others:
-                rel_p = p[others] - p[j]
-                rel_c = (cp[others] - p[j]).reshape(len(others), 12)
-                parts.append(np.column_stack([rel_p, rel_c]).ravel())
-            o = np.concatenate(parts).astype(np.float32)
-            obs[ag] = np.clip(o, self._obs_lo, self._obs_hi)
+            others = self._others_idx[j]
+            obs[ag] = all_obs[j]
             infos[ag] = {
                 "t": w.t,
                 "position": p[j].copy(),
@@ -239,10 +299,9 @@ class HeatMonitoringEnv(ParallelEnv):
                 "xi": xi_ro,
                 "poi_xy": poi_ro,
                 "control_points": cp[j].copy(),
-                "others": {self.possible_agents[r]: {"position": p[r].copy(),
-                                                     "control_points": cp[r].copy()}
+                "others": {names[r]: {"position": p[r].copy(), "control_points": cp[r].copy()}
                            for r in others},
-                "cost": self._last_step.cost if self._last_step else 0.0,
+                "cost": cost,
                 "safety": safety,
             }
         return obs, infos

@@ -27,7 +27,9 @@ Metrics (Sec. VII)
   ``L_min`` the shortest open path through the POIs (Sec. V-A, Fig. 4d). The paper's
   "norm of the mean planar velocity" is read as the mean planar *speed* V (the mean
   velocity vector of a periodic tour is close to zero); the coefficient is clipped at
-  0 when the tour cannot be flown within T (also when V = 0).
+  0 when T_min > T / M (and is 0 when V = 0); the unclipped slope
+  is returned as ``T_n_star_rate``. With T = 150 s (the paper's) the slope is positive
+  for the Sec. V-A layout; short runs may clip it.
 
 With several robots ``T_n(i) / T`` may sum to more than 1 over the POIs (two robots
 covering two POIs at once); the metrics keep the paper's single-robot definitions.
@@ -240,7 +242,8 @@ def compute_metrics(t: ArrayLike, robot_xy: ArrayLike, robot_vxy: ArrayLike,
         ``T_f`` [s], ``T_n``, ``T_o``, ``V`` [m/s] (floats); ``T`` [s]; ``T_n_i`` (M,)
         covered fraction T_n(i)/T; ``T_f_max_i`` (M,) longest uncovered interval / T;
         ``T_f_i`` (M,) the same in seconds; ``V_robot`` (N,) per-robot time-mean speed;
-        ``T_n_star`` (K,) [s]; ``L_min`` [m]; ``path_order`` (list); ``series``:
+        ``T_n_star`` (K,) [s] and its slope before clipping ``T_n_star_rate``
+        (``1/M - T_min/T``); ``T_min`` [s] (None when V = 0); ``L_min`` [m]; ``path_order`` (list); ``series``:
         ``t`` (K,), ``T_n_i`` (K, M) cumulative covered time [s], ``T_f_max_i`` (K, M)
         running maximum of the uncovered interval, the ongoing one included [s].
     """
@@ -284,12 +287,12 @@ def compute_metrics(t: ArrayLike, robot_xy: ArrayLike, robot_vxy: ArrayLike,
         v_robot = speed[-1].copy()
     V = float(np.mean(v_robot))
     l_min, order = shortest_open_path(poi_xy)
-    if T > 0 and V > 0:
-        t_min = l_min / V
-        coef = max(0.0, 1.0 / m - t_min / T)
+    if l_min == 0.0:  # one POI (or all at one place): no travel needed
+        t_min = 0.0
     else:
-        t_min = float("inf") if V <= 0 else 0.0
-        coef = 0.0
+        t_min = l_min / V if V > 0 else float("inf")
+    rate = (1.0 / m - t_min / T) if (T > 0 and np.isfinite(t_min)) else 0.0
+    coef = max(0.0, rate)
     t_n_star = (t - t[0]) * coef
     return {
         "T_f": float(np.mean(t_f_i)),
@@ -302,6 +305,7 @@ def compute_metrics(t: ArrayLike, robot_xy: ArrayLike, robot_vxy: ArrayLike,
         "T_f_i": t_f_i,
         "V_robot": v_robot,
         "T_n_star": t_n_star,
+        "T_n_star_rate": float(rate),
         "T_min": float(t_min) if np.isfinite(t_min) else None,
         "L_min": float(l_min),
         "path_order": [int(i) for i in order],

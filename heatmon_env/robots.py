@@ -19,12 +19,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
 from .scenario import Scenario
 
-__all__ = ["Team"]
+__all__ = ["Team", "BufferedFunction"]
 
 F = NDArray[np.float64]
 
@@ -181,3 +182,47 @@ class Team:
         self.v[g, 0] = v * c - b * w * s  # velocity of P
         self.v[g, 1] = v * s + b * w * c
         self.v[g, 2] = 0.0
+
+
+class BufferedFunction:
+    """A CasADi function evaluated in place on preallocated numpy buffers.
+
+    ``Function.buffer()`` binds the inputs and outputs to numpy arrays once, so one
+    evaluation costs the function's own instructions and well under a microsecond of
+    call overhead (a plain ``f(x)`` call from Python costs tens of microseconds of
+    argument conversion). Write the inputs into :attr:`args`, call, read :attr:`res`.
+    The CasADi virtual machine evaluates it (compiling the generated C was measured:
+    minutes of compile time for a fused period with the safety filter, and no clear gain
+    per call on this machine, so it is not offered).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        Dense inputs and outputs.
+    """
+
+    def __init__(self, f: "ca.Function") -> None:
+        self.f = f
+        self._setup()
+
+    def _setup(self) -> None:
+        f = self.f
+        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._buf, self._eval = f.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self) -> None:
+        self._eval()
+
+    def __getstate__(self) -> dict:
+        return {"f": self.f, "args": [a.copy() for a in self.args]}
+
+    def __setstate__(self, state: dict) -> None:
+        self.f = state["f"]
+        self._setup()
+        for a, v in zip(self.args, state["args"]):
+            a[:] = v

@@ -6,6 +6,13 @@ period ``Delta t``: for each physics step ``dt`` it samples every robot's refere
 curve (1), runs the trackers (27)/(30), the CBF-QP (22)-(25) and the plants, then it
 integrates the heats (4)-(6) with classical RK4 at ``dt`` from the true positions
 (SPEC decision 7).
+
+Speed: for teams of UAVs the whole period (references, trackers, the exact per-robot
+safety QP solutions, plants, heats) is one CasADi function evaluated in place on
+preallocated buffers (:class:`heatmon_env.robots.BufferedFunction`); a period in which
+some QP needs OSQP is redone step by step. Teams with UGVs run the physics steps in
+numpy and the heats in one such call. Both paths agree to rounding
+(``tests/test_speed_paths.py``).
 """
 
 from __future__ import annotations
@@ -18,13 +25,73 @@ from numpy.typing import NDArray
 
 from . import bezier
 from .heat import l_max_for_area
-from .robots import Team
+from .robots import BufferedFunction, Team
 from .safety import SafetyFilter
 from .scenario import Scenario, resolve_pois
 
 __all__ = ["World", "StepResult", "build_heat_integrator"]
 
 F = NDArray[np.float64]
+
+
+def _heat_period(xi0: ca.SX, pos_at, poi: ca.SX, g: ca.SX, hw: ca.SX, m: int, n: int,
+                 n_sub: int, dt: float) -> tuple[ca.SX, ca.SX]:
+    """RK4 of the heats over one period; ``pos_at(t)`` is the (2, n) planar positions at
+    stage instant t (start, middle, end of each physics step: t = 0 .. 2 n_sub)."""
+    k_r, k_d, k_s, s_min, s_max, l_max = (g[i, :].T for i in range(6))
+    # per-period constants, computed once
+    rise = 8 * k_r  # 2 K_r * 4 of (5) with sech^2 q = 4 e / (1 + e)^2, e = exp(-2 q)
+    inv_l2 = 1 / l_max**2  # r^2
+    s_span = s_max - s_min
+
+    def geometry(t: int) -> tuple[ca.SX, ca.SX]:
+        """Minus the exponent numerators (m, n) and the rise term (m,) at instant t."""
+        pt = pos_at(t)
+        cols = []
+        for j in range(n):
+            d = poi - ca.repmat(pt[:, j], 1, m)
+            cols.append(ca.sum1(d * d).T)
+        l2 = ca.horzcat(*cols)
+        lbar2 = l2[:, 0]
+        for j in range(1, n):
+            lbar2 = ca.fmin(lbar2, l2[:, j])
+        q = lbar2 * inv_l2  # r^2 l_bar^2
+        e = ca.exp(-2 * q)
+        h_r = rise * q * e / (1 + e) ** 2  # (5)
+        neg = -(l2 + ca.repmat(lbar2, 1, n)) if n > 1 else -l2  # (6), footnote 1
+        return neg, h_r
+
+    def rate(xi: ca.SX, geo: tuple[ca.SX, ca.SX]) -> ca.SX:
+        neg, h_r = geo
+        sig = s_min + ca.tanh(k_s * xi) ** 2 * s_span  # (36)
+        inv = 1 / (2 * sig**2)
+        gauss = ca.sum2(ca.exp(neg * ca.repmat(inv, 1, n)))
+        return h_r - (k_d + xi) * inv * gauss / ca.pi  # (4), (6)
+
+    xi = xi0
+    cost = 0
+    c_prev = ca.sum1(hw * xi0**2)
+    geo0 = geometry(0)
+    for k in range(n_sub):
+        geo_mid, geo_end = geometry(2 * k + 1), geometry(2 * k + 2)
+        k1 = rate(xi, geo0)
+        k2 = rate(xi + 0.5 * dt * k1, geo_mid)
+        k3 = rate(xi + 0.5 * dt * k2, geo_mid)
+        k4 = rate(xi + dt * k3, geo_end)
+        xi = xi + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        c = ca.sum1(hw * xi**2)
+        cost = cost + 0.5 * dt * (c_prev + c)
+        c_prev = c
+        geo0 = geo_end
+    return xi, cost
+
+
+def _unpack(z: ca.SX, shapes: list[tuple[int, int]]) -> list[ca.SX]:
+    out, off = [], 0
+    for r, c in shapes:
+        out.append(ca.reshape(z[off:off + r * c], r, c))
+        off += r * c
+    return out
 
 
 def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
@@ -49,64 +116,92 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
         sigma_min, sigma_max, l_max``; ``cost`` is the trapezoidal integral of
         ``xi^T H xi`` over the period. Same equations as :func:`heatmon_env.heat.heat_rate`.
     """
-    xi0 = ca.SX.sym("xi0", m)
-    pos = ca.SX.sym("pos", 2, n * (2 * n_sub + 1))
-    poi = ca.SX.sym("poi", 2, m)
-    g = ca.SX.sym("gains", 6, m)
-    hw = ca.SX.sym("h", m)
-    k_r, k_d, k_s, s_min, s_max, l_max = (g[i, :].T for i in range(6))
-
-    def geometry(t: int) -> tuple[ca.SX, ca.SX]:
-        """Squared distances (m, n) and the rise term (m,) at stage instant t."""
-        cols = []
-        for j in range(n):
-            d = poi - ca.repmat(pos[:, t * n + j], 1, m)
-            cols.append(ca.sum1(d * d).T)
-        l2 = ca.horzcat(*cols)
-        lbar2 = l2[:, 0]
-        for j in range(1, n):
-            lbar2 = ca.fmin(lbar2, l2[:, j])
-        q = lbar2 / l_max**2  # r^2 l_bar^2
-        e = ca.exp(-2 * q)
-        h_r = 2 * k_r * q * 4 * e / (1 + e) ** 2  # (5)
-        e_arg = l2 + ca.repmat(lbar2 if n > 1 else ca.SX.zeros(m), 1, n)  # (6), footnote 1
-        return e_arg, h_r
-
-    def rate(xi: ca.SX, geo: tuple[ca.SX, ca.SX]) -> ca.SX:
-        e_arg, h_r = geo
-        sig = s_min + ca.tanh(k_s * xi) ** 2 * (s_max - s_min)  # (36)
-        s2 = 2 * sig**2
-        gauss = ca.sum2(ca.exp(-e_arg / ca.repmat(s2, 1, n)))
-        return h_r - (k_d + xi) / (ca.pi * s2) * gauss  # (4), (6)
-
-    xi = xi0
-    out = []
-    cost = 0
-    c_prev = ca.sum1(hw * xi0**2)
-    geo0 = geometry(0)
-    for k in range(n_sub):
-        geo_mid, geo_end = geometry(2 * k + 1), geometry(2 * k + 2)
-        k1 = rate(xi, geo0)
-        k2 = rate(xi + 0.5 * dt * k1, geo_mid)
-        k3 = rate(xi + 0.5 * dt * k2, geo_mid)
-        k4 = rate(xi + dt * k3, geo_end)
-        xi = xi + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        c = ca.sum1(hw * xi**2)
-        cost = cost + 0.5 * dt * (c_prev + c)
-        c_prev = c
-        geo0 = geo_end
-        out.append(xi)
-    f = ca.Function("heat_period", [xi0, pos, poi, g, hw], [ca.horzcat(*out), cost],
-                    ["xi0", "pos", "poi", "gains", "h"], ["xi", "cost"])
     # one packed input and output: a CasADi call's overhead grows with its argument count
     z = ca.SX.sym("z", m + 2 * n * (2 * n_sub + 1) + 2 * m + 6 * m + m)
-    args, off = [], 0
-    for sym in (xi0, pos, poi, g, hw):
-        k = sym.numel()
-        args.append(ca.reshape(z[off:off + k], sym.size1(), sym.size2()))
-        off += k
-    xi_out, cost_out = f(*args)
-    return ca.Function("heat_period_packed", [z], [ca.vertcat(xi_out[:, -1], cost_out)])
+    xi0, pos, poi, g, hw = _unpack(z, [(m, 1), (2, n * (2 * n_sub + 1)), (2, m), (6, m), (m, 1)])
+    xi, cost = _heat_period(xi0, lambda t: pos[:, t * n:(t + 1) * n], poi, g, hw, m, n, n_sub, dt)
+    return ca.Function("heat_period_packed", [z], [ca.vertcat(xi, cost)])
+
+
+def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
+                     safety: SafetyFilter | None = None,
+                     heat: ca.Function | None = None) -> ca.Function:
+    """One whole control period of a team of UAVs, fused into one function.
+
+    Samples the reference curves (1), runs the tracker (27), the safety filter
+    (:meth:`SafetyFilter.symbolic_filter`, exact per-robot QP solutions), the input bound
+    (25) and the double integrator (26) at every physics step, and integrates the heats
+    with :func:`build_heat_integrator`: the same operations as :meth:`World.step`
+    performs step by step. One physics step is an SX function called ``n_sub`` times.
+
+    Returns
+    -------
+    casadi.Function
+        ``z -> [xi_end (m), cost, p_end (3 n), v_end (3 n)]``, and with a safety layer
+        also ``[found, solves, interventions (per enabled robot), h_min (n_cbf)]``
+        (``found`` is 0 when some physics step needs OSQP), with ``z = [xi0 (m), p (3 n),
+        v (3 n), control_points (12 n), poi (2, m), gains (6, m), h (m)]``; ``p``, ``v``
+        and ``control_points`` in the row-major order of arrays (n, 3) and (n, 4, 3).
+    """
+    n = team.n
+    use_safety = safety is not None and safety.n_var > 0
+    # ---- one physics step
+    p = ca.SX.sym("p", 3, n)
+    v = ca.SX.sym("v", 3, n)
+    cps = ca.SX.sym("cp", 12, n)
+    wb = ca.SX.sym("w", 12)  # Bernstein weights of p, p_dot, p_ddot at this instant
+    c = [cps[3 * i:3 * i + 3, :] for i in range(4)]  # control point i of every robot, (3, n)
+    p_d = sum(wb[i] * c[i] for i in range(4))  # (1)
+    v_d = sum(wb[4 + i] * c[i] for i in range(4))
+    a_d = sum(wb[8 + i] * c[i] for i in range(4))
+    K1, K2 = ca.DM(team.K1.T), ca.DM(team.K2.T)  # (3, n)
+    a_max = ca.DM(np.repeat(team.limits.a_max[None, :], 3, axis=0))
+    u = K1 * (p_d - p) + K2 * (v_d - v) + a_d  # (27)
+    extra = []
+    if use_safety:  # (22)-(25)
+        x_nom = ca.vertcat(*[u[:, j] for j in safety.robots])
+        x, ok, h, solve, ch = safety.symbolic_filter(
+            [p[:, j] for j in range(n)], [v[:, j] for j in range(n)], x_nom)
+        cols = [u[:, j] for j in range(n)]
+        for e, j in enumerate(safety.robots):
+            cols[j] = x[3 * e:3 * e + 3]
+        u = ca.horzcat(*cols)
+        extra = [ok, solve, ch, h]
+    u = ca.fmin(ca.fmax(u, -a_max), a_max)  # (25)
+    mid = p + 0.5 * dt * v + 0.125 * dt * dt * u
+    p1 = p + (dt * v + 0.5 * dt * dt * u)  # (26)
+    v1 = v + dt * u
+    outs = ca.cse([p1, v1, mid[:2, :]] + extra)  # common subexpressions of the candidates
+    step = ca.Function("uav_physics_step", [p, v, cps, wb], outs)
+    # ---- the period
+    if heat is None:
+        heat = build_heat_integrator(m, n, n_sub, dt)
+    z = ca.MX.sym("z", m + 18 * n + 9 * m)
+    xi0 = z[:m]
+    P = ca.reshape(z[m:m + 3 * n], 3, n)
+    V = ca.reshape(z[m + 3 * n:m + 6 * n], 3, n)
+    CP = ca.reshape(z[m + 6 * n:m + 18 * n], 12, n)
+    tail = z[m + 18 * n:]
+    ts = np.arange(n_sub) * dt / horizon
+    W = np.hstack([bezier.bernstein(ts), bezier._basis_d1(ts) / horizon,
+                   bezier._basis_d2(ts) / horizon**2])  # (n_sub, 12)
+    planar = [P[:2, :]]
+    found, solves, changed, h_min = 1, 0, 0, None
+    for k in range(n_sub):
+        r = step(P, V, CP, ca.DM(W[k]))
+        P, V = r[0], r[1]
+        planar += [r[2], P[:2, :]]
+        if use_safety:
+            found = found * r[3]
+            solves = solves + r[4]
+            changed = changed + r[5]
+            h_min = r[6] if h_min is None else ca.fmin(h_min, r[6])
+    xi_cost = heat(ca.vertcat(xi0, ca.vec(ca.horzcat(*planar)), tail))
+    out = [xi_cost, ca.vec(P), ca.vec(V)]
+    if use_safety:
+        out += [found, solves, changed, h_min]
+    # expanded to one SX function: cheap to build, faster to evaluate than the MX graph
+    return ca.Function("uav_period", [z], [ca.vertcat(*out)]).expand()
 
 
 @dataclass
@@ -138,7 +233,14 @@ class World:
         self.n_sub = scenario.n_substeps
         self.dt = scenario.physics_dt
         self.horizon = scenario.horizon
-        self._heat = build_heat_integrator(self.m, self.n, self.n_sub, self.dt)
+        heat = build_heat_integrator(self.m, self.n, self.n_sub, self.dt)
+        self._heat = BufferedFunction(heat)
+        # only UAVs: the whole period is one fused function (safety layer included; a
+        # period in which some QP needs OSQP is repeated step by step)
+        self._fused = self.team.ugv.size == 0
+        self._period = (BufferedFunction(build_uav_period(
+            self.team, self.m, self.n_sub, self.dt, self.horizon,
+            self.safety if self.use_safety else None, heat)) if self._fused else None)
         ts = np.arange(self.n_sub) * self.dt / self.horizon
         self._b0 = bezier.bernstein(ts)  # (K, 4)
         self._b1 = bezier._basis_d1(ts) / self.horizon
@@ -164,9 +266,11 @@ class World:
         for i, v in enumerate((hg.k_r, hg.k_d, hg.k_sigma, hg.sigma_min, hg.sigma_max, l_max)):
             self.gains[i] = np.broadcast_to(np.asarray(v, float), (self.m,))
         n_pos = 2 * self.n * (2 * self.n_sub + 1)
-        self._z_static = self.m + n_pos
-        self._z = np.concatenate([self.xi, np.zeros(n_pos), self.poi_xy.ravel(),
-                                  self.gains.T.ravel(), self.h_weights])
+        tail = np.concatenate([self.poi_xy.ravel(), self.gains.T.ravel(), self.h_weights])
+        z = self._heat.args[0]
+        z[self.m + n_pos:] = tail
+        if self._period is not None:
+            self._period.args[0][self.m + 18 * self.n:] = tail
         self.team.reset()
         self.safety.reset()
         self.control_points = bezier.hold(self.team.p)  # Algorithm 1, line 1
@@ -187,38 +291,82 @@ class World:
         control_points : ndarray, shape (N, 4, 3)
             World-frame reference curves issued now (UGV z is ignored).
         """
+        cp = np.array(control_points, dtype=float)  # a copy: the caller keeps its array
+        if cp.shape != (self.n, 4, 3):
+            raise ValueError(f"control_points: expected shape {(self.n, 4, 3)}, got {cp.shape}")
+        self.control_points = cp
+        res = self._step_fused(cp) if self._fused else None
+        if res is None:
+            res = self._step_loop(cp)
+        self.t = (self.steps + 1) * self.scenario.control_dt
+        self.steps += 1
+        return res
+
+    def _step_fused(self, cp: F) -> StepResult | None:
+        """The period in one call; None (nothing changed) when some QP needs OSQP."""
+        team, m, n = self.team, self.m, self.n
+        f = self._period
+        z = f.args[0]
+        z[:m] = self.xi
+        z[m:m + 3 * n] = team.p.ravel()
+        z[m + 3 * n:m + 6 * n] = team.v.ravel()
+        z[m + 6 * n:m + 18 * n] = cp.ravel()
+        f()
+        out = f.res[0]
+        o = m + 1 + 6 * n
+        inter = np.zeros(n, int)
+        cbf_min: dict[str, F] = {}
+        if self.use_safety:
+            if out[o] < 0.5:
+                return None
+            sf = self.safety
+            n_e = len(sf.robots)
+            changed = np.rint(out[o + 2:o + 2 + n_e]).astype(int)
+            inter[sf.robots] = changed
+            st = sf.stats
+            st.steps += self.n_sub
+            st.solves += int(round(out[o + 1]))
+            st.interventions += int(changed.sum())
+            st.per_robot_interventions += inter
+            cbf_min = sf.split_rows(out[o + 2 + n_e:].copy())
+        team.p[:] = out[m + 1:m + 1 + 3 * n].reshape(n, 3)
+        team.v[:] = out[m + 1 + 3 * n:o].reshape(n, 3)
+        self.xi = out[:m].copy()
+        return StepResult(float(out[m]), cbf_min, inter, 0)
+
+    def _step_loop(self, cp: F) -> StepResult:
+        """Physics steps one by one (safety layer, UGVs), then the heats in one call."""
         team = self.team
-        cp = np.asarray(control_points, dtype=float)
-        self.control_points = cp.copy()
         p_ref = np.einsum("kc,ncd->knd", self._b0, cp)  # (1)
         v_ref = np.einsum("kc,ncd->knd", self._b1, cp)
         a_ref = np.einsum("kc,ncd->knd", self._b2, cp)
         pos = self._pos
         pos[0] = team.p[:, :2]
         inter = np.zeros(self.n, int)
-        fails0 = self.safety.stats.failures
-        cbf_min: dict[str, F] = {}
+        safety = self.safety
+        fails0 = safety.stats.failures
+        h_min = None
+        if self.use_safety:
+            before = safety.stats.per_robot_interventions.copy()
         for k in range(self.n_sub):
             u = team.track(p_ref[k], v_ref[k], a_ref[k])
             if self.use_safety:
-                before = self.safety.stats.per_robot_interventions.copy()
-                u, h = self.safety.filter(u)
-                inter += self.safety.stats.per_robot_interventions - before
-                for key, val in h.items():
-                    cur = cbf_min.get(key)
-                    cbf_min[key] = val["h"].copy() if cur is None else np.minimum(cur, val["h"])
+                u, h = safety.filter_rows(u)
+                h_min = h.copy() if h_min is None else np.minimum(h_min, h, out=h_min)
             mid = team.integrate(u, self.dt)
             pos[2 * k + 1] = mid[:, :2]
             pos[2 * k + 2] = team.p[:, :2]
-        z = self._z
+        if self.use_safety:
+            inter += safety.stats.per_robot_interventions - before
+        cbf_min = safety.split_rows(h_min) if h_min is not None else {}
+        f = self._heat
+        z = f.args[0]
         z[: self.m] = self.xi
-        z[self.m:self._z_static] = pos.ravel()  # column t*n+j of pos^T, column-major
-        out = self._heat(z).full().ravel()
+        z[self.m:self.m + pos.size] = pos.ravel()  # column t*n+j of pos^T, column-major
+        f()
+        out = f.res[0]
         self.xi = out[: self.m].copy()
-        cost = out[self.m]
-        self.t = (self.steps + 1) * self.scenario.control_dt
-        self.steps += 1
-        return StepResult(float(cost), cbf_min, inter, self.safety.stats.failures - fails0)
+        return StepResult(float(out[self.m]), cbf_min, inter, safety.stats.failures - fails0)
 
     def barrier_layout(self) -> dict[str, dict[str, F]]:
         """Which robot and which other robot / axis / zone each barrier row refers to."""

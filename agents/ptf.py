@@ -1,0 +1,259 @@
+"""PTF: the time-varying potential-field baseline of Sec. VII (the paper's reference [16])."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .base import Policy, register_policy
+
+__all__ = ["PTFPolicy"]
+
+F = NDArray[np.float64]
+
+
+def _positive(name: str, value: float, allow_zero: bool = False) -> float:
+    value = float(value)
+    ok = value >= 0 if allow_zero else value > 0
+    if not np.isfinite(value) or not ok:
+        raise ValueError(f"{name}: must be a finite number {'>=' if allow_zero else '>'} 0,"
+                         f" got {value}")
+    return value
+
+
+@register_policy("ptf")
+class PTFPolicy(Policy):
+    """Gradient ascent on a potential of Gaussian RBFs with time-varying rewards (PTF).
+
+    A reconstruction from the description in Sec. VII of Pagano et al.: the equations
+    of the original (the paper's reference [16]) are not at hand, so this follows
+    SPEC "The PTF baseline" and keeps every constant configurable.
+
+    ## Model
+    Each agent keeps one reward ``w_i`` per POI and the potential
+
+        Phi(p, t) = sum_i w_i(t) exp(-||Pi p - mu_i||^2 / (2 s_i^2))
+                    - k_rep sum_r exp(-||Pi p - Pi p_r||^2 / (2 s_rep^2)),
+
+    one Gaussian RBF per POI, plus a repulsion from the other robots ``r`` (an addition
+    for teams, absent with one robot; ``repulsion=0`` removes it). With ``c_i`` = 1
+    while some robot is within the coverage radius rho of POI i and 0 otherwise
+    (``visit="hard"``; ``visit="soft"`` uses ``c_i = exp(-l_i^2 / (2 rho^2))``):
+
+        rise="linear"      w_i' = alpha (1 - c_i)               + beta c_i (w_min - w_i)
+        rise="saturating"  w_i' = alpha (1 - c_i)(w_max - w_i)  + beta c_i (w_min - w_i)
+
+    i.e. rewards rise while a POI is not visited and fall towards ``w_min`` while it is,
+    integrated exactly over each control period. The default linear rise (the reward
+    of a POI grows with the time since its last visit) is what keeps distant POIs in
+    play: with a ceiling, the exponential tails of the RBFs let the robot cycle among
+    the nearest POIs forever. Being greedy, PTF may still leave a distant POI unvisited
+    for long in a large area; a larger ``width`` or a more negative ``w_min`` helps.
+    With ``rewards="heat"`` the ground station's heats are
+    the rewards: ``w_i = heat_scale max(xi_i, 0)``, or ``w_max max(xi_i, 0) / max_l
+    xi_l`` (normalised heats) when ``heat_scale`` is None.
+
+    ## Actions
+    ``action_mode = "velocity"``: the planar command is the steepest ascent of Phi,
+    ``v_xy = k grad Phi``, with its *norm* saturated at ``v_max`` (the paper saturates
+    the norm, not the components); ``v_z = k_z (z_ref - z)``, clipped at the robot's
+    ``v_z_max``, holds the start height (0 for a UGV). The env turns the command into a
+    straight curve; the same tracker and safety layer as every policy apply.
+
+    ## Objective
+    None explicitly: the field draws the robot to POIs of high reward, and a visit
+    drains the reward of the POI, so the robot moves on. Each agent runs its own field
+    on what it observes (``info["position"]``, ``info["others"]``, ``info["xi"]``,
+    ``info["poi_xy"]``, ``info["t"]``); as all see the same positions, their rewards agree.
+
+    ## Episode
+    ``reset`` reads rho, ``v_max`` and the start height from the env; rewards start at
+    ``w0`` on the first ``act`` and advance by the elapsed ``info["t"]``. ``stats()``
+    gives the number of steps, the fraction with a saturated speed and the final rewards.
+
+    ## Arguments
+    k : float, default 100.0
+        Gain of the velocity command [m^2/s per unit reward]. With the default narrow
+        RBFs the command is saturated most of the time (V is then set by ``v_max``).
+    width : float or list of M floats, default 0.5
+        RBF standard deviations s_i [m]. Two POIs closer than about ``2 s`` merge into
+        one peak between them, which may lie outside rho of both: keep s below half
+        the smallest POI spacing.
+    rise : {"linear", "saturating"}, default "linear"
+    alpha : float, default 0.05
+        Reward rise rate while unvisited [1/s] (linear: reward per second).
+    beta : float, default 0.5
+        Reward fall rate while visited [1/s].
+    w_max : float, default 1.0
+        Ceiling of the saturating rise; scale of the normalised heats; initial reward.
+    w_min : float, default -0.3
+        Level the rewards fall to while visited. Negative (the default): a POI just
+        visited repels for a while, which pushes the robot out of clusters of nearby
+        POIs; 0 gives the plain "clipped at 0" form of SPEC.
+    w0 : float, "heat" or None, default None
+        Initial rewards: ``w_max`` (None), a value, or the normalised initial heats.
+    visit : {"hard", "soft"}, default "hard"
+    rewards : {"internal", "heat"}, default "internal"
+    heat_scale : float or None, default None
+        Scale of the heats as rewards (None: normalised to ``w_max``).
+    radius : float or None, default None
+        Coverage radius rho [m]; the scenario's ``coverage_radius`` when None.
+    v_max : float or None, default None
+        Planar speed limit [m/s]; the robot's ``v_xy_max`` (UGV ``v_max``) when None.
+    k_z : float, default 1.0
+        Height-hold gain [1/s].
+    z_ref : float or None, default None
+        Height to hold; the start height when None.
+    repulsion : float, default 0.5
+        k_rep, weight of the repulsion from the other robots (0: none).
+    repulsion_width : float, default 0.5
+        s_rep [m].
+    """
+
+    action_mode = "velocity"
+
+    def __init__(self, k: float = 100.0, width: "float | list[float]" = 0.5,
+                 rise: str = "linear", alpha: float = 0.05, beta: float = 0.5,
+                 w_max: float = 1.0, w_min: float = -0.3, w0: "float | str | None" = None,
+                 visit: str = "hard", rewards: str = "internal",
+                 heat_scale: float | None = None, radius: float | None = None,
+                 v_max: float | None = None, k_z: float = 1.0, z_ref: float | None = None,
+                 repulsion: float = 0.5, repulsion_width: float = 0.5) -> None:
+        for name, val, allowed in (("rise", rise, ("linear", "saturating")),
+                                   ("visit", visit, ("hard", "soft")),
+                                   ("rewards", rewards, ("internal", "heat"))):
+            if val not in allowed:
+                raise ValueError(f"{name}: must be one of {allowed}, got {val!r}")
+        self.rise, self.visit, self.rewards = rise, visit, rewards
+        self.k = _positive("k", k)
+        self.width = np.asarray(width, float)
+        if self.width.ndim > 1 or not np.all(np.isfinite(self.width)) or np.any(self.width <= 0):
+            raise ValueError(f"width: must be a number or a list of numbers > 0, got {width!r}")
+        self.alpha = _positive("alpha", alpha, allow_zero=True)
+        self.beta = _positive("beta", beta, allow_zero=True)
+        self.w_max = _positive("w_max", w_max)
+        self.w_min = float(w_min)
+        if not np.isfinite(self.w_min) or self.w_min >= self.w_max:
+            raise ValueError(f"w_min: must be finite and < w_max = {self.w_max}, got {w_min}")
+        if not (w0 is None or w0 == "heat"):
+            w0 = float(w0)
+            if not np.isfinite(w0):
+                raise ValueError(f"w0: must be a finite number, 'heat' or None, got {w0}")
+        self.w0 = w0
+        self.heat_scale = None if heat_scale is None else _positive("heat_scale", heat_scale)
+        self.radius_arg = None if radius is None else _positive("radius", radius, True)
+        self.v_max_arg = None if v_max is None else _positive("v_max", v_max)
+        self.k_z = _positive("k_z", k_z, allow_zero=True)
+        self.z_ref_arg = None if z_ref is None else float(z_ref)
+        self.repulsion = _positive("repulsion", repulsion, allow_zero=True)
+        self.repulsion_width = _positive("repulsion_width", repulsion_width)
+        self.w: F | None = None
+        self._t_last: float | None = None
+        self.radius = 0.0
+        self.v_max = 0.0
+        self.v_z_max = 0.0
+        self.z_ref = 0.0
+        self._saturated = 0
+        self._steps = 0
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, env, agent: str, seed: int | None = None) -> None:
+        super().reset(env, agent, seed)
+        sc = env.scenario
+        team = env.world.team
+        j = env.possible_agents.index(agent)
+        self.radius = sc.coverage_radius if self.radius_arg is None else self.radius_arg
+        robot_v = float(team.v_xy_max[j])
+        self.v_max = robot_v if self.v_max_arg is None else self.v_max_arg
+        self.v_z_max = float(team.v_z_max[j]) if team.is_uav[j] else 0.0
+        self.z_ref = float(team.p[j, 2]) if self.z_ref_arg is None else self.z_ref_arg
+        if self.width.ndim == 1 and self.width.size != env.n_pois:
+            raise ValueError(f"width: needs one value per POI ({env.n_pois}), got"
+                             f" {self.width.size}")
+        self.w = None
+        self._t_last = None
+        self._saturated = 0
+        self._steps = 0
+
+    # ------------------------------------------------------------------ field
+    def _heat_rewards(self, xi: F) -> F:
+        xp = np.maximum(np.asarray(xi, float), 0.0)
+        if self.heat_scale is not None:
+            return xp * self.heat_scale
+        top = float(np.max(xp)) if xp.size else 0.0
+        return self.w_max * xp / top if top > 0 else np.zeros_like(xp)
+
+    def update_rewards(self, t: float, robots_xy: F, poi_xy: F, xi: F) -> F:
+        """Advance the rewards to time ``t`` given all robots' planar positions (R, 2)."""
+        m = poi_xy.shape[0]
+        if self.rewards == "heat":
+            self.w = self._heat_rewards(xi)
+            self._t_last = t
+            return self.w
+        if self.w is None:
+            if self.w0 == "heat":
+                self.w = self._heat_rewards(xi)
+            else:
+                self.w = np.full(m, self.w_max if self.w0 is None else float(self.w0))
+            self._t_last = t
+        dt = max(0.0, t - self._t_last)
+        self._t_last = t
+        if dt > 0:
+            d2 = np.sum((robots_xy[:, None, :] - poi_xy[None, :, :]) ** 2, axis=-1)
+            l2 = np.min(d2, axis=0)
+            if self.visit == "hard":
+                c = (l2 <= self.radius**2).astype(float)
+            else:
+                c = np.exp(-l2 / (2 * max(self.radius, 1e-9) ** 2))
+            # w' = a - b w with c held over the period, integrated exactly
+            if self.rise == "linear":
+                a = self.alpha * (1 - c) + self.beta * c * self.w_min
+            else:
+                a = self.alpha * (1 - c) * self.w_max + self.beta * c * self.w_min
+                c_rise = self.alpha * (1 - c)
+            b = self.beta * c if self.rise == "linear" else c_rise + self.beta * c
+            pos = b > 0
+            w_inf = np.where(pos, a / np.where(pos, b, 1.0), 0.0)
+            self.w = np.where(pos, w_inf + (self.w - w_inf) * np.exp(-b * dt), self.w + a * dt)
+        return self.w
+
+    def potential(self, xy: F, poi_xy: F, others_xy: F | None = None) -> tuple[float, F]:
+        """``Phi`` and ``grad Phi`` at the planar point ``xy`` with the current rewards."""
+        s = np.broadcast_to(self.width, (poi_xy.shape[0],))
+        d = xy[None, :] - poi_xy  # (M, 2)
+        g = self.w * np.exp(-np.sum(d * d, axis=1) / (2 * s**2))
+        phi = float(np.sum(g))
+        grad = -np.sum((g / s**2)[:, None] * d, axis=0)
+        if others_xy is not None and len(others_xy) and self.repulsion > 0:
+            e = xy[None, :] - others_xy
+            sr = self.repulsion_width
+            r = self.repulsion * np.exp(-np.sum(e * e, axis=1) / (2 * sr**2))
+            phi -= float(np.sum(r))
+            grad += np.sum((r / sr**2)[:, None] * e, axis=0)
+        return phi, grad
+
+    # ------------------------------------------------------------------ act
+    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        p = np.asarray(info["position"], float)
+        poi_xy = np.asarray(info["poi_xy"], float)
+        others = [np.asarray(o["position"], float)[:2] for o in info.get("others", {}).values()]
+        others_xy = np.array(others).reshape(-1, 2)
+        robots_xy = np.vstack([p[None, :2], others_xy])
+        self.update_rewards(float(info["t"]), robots_xy, poi_xy, info["xi"])
+        _, grad = self.potential(p[:2], poi_xy, others_xy)
+        v_xy = self.k * grad
+        speed = float(np.linalg.norm(v_xy))
+        if speed > self.v_max:  # saturate the norm, not the components
+            v_xy *= self.v_max / speed
+            self._saturated += 1
+        self._steps += 1
+        v_z = float(np.clip(self.k_z * (self.z_ref - p[2]), -self.v_z_max, self.v_z_max))
+        return np.array([v_xy[0], v_xy[1], v_z])
+
+    def stats(self) -> dict[str, Any]:
+        """Steps and the fraction of them with a saturated speed; the final rewards."""
+        return {"steps": self._steps,
+                "saturated_fraction": self._saturated / self._steps if self._steps else 0.0,
+                "rewards": [] if self.w is None else self.w.tolist()}

@@ -1,0 +1,300 @@
+"""``heatmon train``: a shared-parameter SB3 policy for all agents of a scenario.
+
+The pipeline is :func:`agents.rl.make_vec_env` (PettingZoo -> normalised actions ->
+SuperSuit -> SB3) wrapped in ``VecNormalize``. Outputs in ``--out DIR``: ``model.zip``,
+``vecnormalize.pkl`` (the observation statistics the policy needs) and
+``train_config.json`` (everything needed to rebuild the env and the action map, plus the
+measured throughput). TensorBoard logs (``tb/``), checkpoints (``checkpoints/``) and the
+evaluation callback's best model and log (``eval/``) go to ``--log-dir`` (default DIR).
+
+Rewards: the env's reward reaches SB3 unchanged (``VecMonitor`` logs episode returns of
+it). With ``--norm-reward`` (default) ``VecNormalize`` divides the reward seen by the
+learner by the running standard deviation of the discounted return (no shift, so the
+sign and the ordering of returns are kept; the statistics are saved in
+``vecnormalize.pkl``); ``--no-norm-reward`` trains on the raw reward.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from heatmon_env.scenario import Scenario, load_scenario
+
+__all__ = ["ALGOS", "register", "train"]
+
+ALGOS = ("ppo", "sac")
+
+
+def _progress_callback(total: int):
+    """A tqdm progress bar over env steps (SB3's own bar needs ``rich``)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm.auto import tqdm
+
+    class TqdmCallback(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, unit="step", desc="train", dynamic_ncols=True,
+                            mininterval=2.0)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return TqdmCallback()
+
+
+def _time_limit_callback(seconds: float):
+    """Stop learning (at the end of the current step) after ``seconds`` of wall time."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class TimeLimit(BaseCallback):
+        """``completed``: env steps of the rollouts the model was updated on."""
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+            self.completed = 0
+
+        def _on_rollout_start(self) -> None:
+            self.completed = self.model.num_timesteps
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.t0 < seconds
+
+    return TimeLimit()
+
+
+def _check_args(algo: str, timesteps: int, n_envs: int, duration: float | None) -> None:
+    if algo not in ALGOS:
+        raise ValueError(f"algo: must be one of {ALGOS}, got {algo!r}")
+    if int(timesteps) < 1:
+        raise ValueError(f"timesteps: must be >= 1, got {timesteps}")
+    if int(n_envs) < 1:
+        raise ValueError(f"n_envs: must be >= 1, got {n_envs}")
+    if duration is not None and duration <= 0:
+        raise ValueError(f"duration: must be > 0 s, got {duration}")
+
+
+def train(
+    config: str | Path | dict | Scenario,
+    algo: str = "ppo",
+    timesteps: int = 100_000,
+    seed: int = 0,
+    out: str | Path = "models/policy",
+    *,
+    n_envs: int = 2,
+    duration: float | None = None,
+    action_mode: str = "velocity",
+    log_dir: str | Path | None = None,
+    norm_reward: bool = True,
+    subprocess: bool | None = None,
+    n_steps: int | None = None,
+    batch_size: int | None = None,
+    learning_rate: float = 3e-4,
+    gamma: float = 0.99,
+    eval_freq: int = 50_000,
+    n_eval_episodes: int = 2,
+    checkpoint_freq: int = 100_000,
+    progress_bar: bool = True,
+    torch_threads: int = 1,
+    time_limit: float | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> Path:
+    """Train a shared-parameter policy and save it to ``out``.
+
+    Parameters
+    ----------
+    config : str, Path, dict or Scenario
+        The scenario.
+    algo : {"ppo", "sac"}
+    timesteps : int
+        Total env steps over all slots (one slot per agent and env copy).
+    seed : int
+        Seeds SB3 (torch, numpy) and the envs (copy ``e`` resets with ``seed + e``; the
+        evaluation env with ``seed + 10_000``).
+    out : str or Path
+        Directory receiving ``model.zip``, ``vecnormalize.pkl``, ``train_config.json``.
+    n_envs : int
+        Env copies (in worker processes when ``subprocess``, default when ``n_envs > 1``).
+    duration : float, optional
+        Episode length [s] used for training (default: the scenario's).
+    action_mode : {"velocity", "bezier"}
+        See :class:`agents.rl.ActionMap`.
+    log_dir : str or Path, optional
+        TensorBoard logs, checkpoints and evaluation outputs (default ``out``).
+    norm_reward : bool
+        Let ``VecNormalize`` scale the reward seen by the learner (see the module doc).
+    n_steps, batch_size : int, optional
+        PPO rollout length per slot (default ``2048 // slots``, at least 64) and minibatch
+        size (default 256 for PPO, 256 for SAC).
+    eval_freq, n_eval_episodes, checkpoint_freq : int
+        In env steps over all slots.
+    torch_threads : int
+        ``torch.set_num_threads`` (1 on a shared machine).
+    time_limit : float, optional
+        Stop after this wall time [s] even if ``timesteps`` is not reached (the steps done
+        are recorded in ``train_config.json``; repeating with ``--timesteps`` set to them
+        reproduces the run).
+    overrides : dict, optional
+        Further scenario overrides.
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .rl import ACTION_MODES, make_vec_env
+
+    _check_args(algo, timesteps, n_envs, duration)
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"action_mode: must be one of {ACTION_MODES}, got {action_mode!r}")
+    torch.set_num_threads(int(torch_threads))
+    ov = dict(overrides or {})
+    if duration is not None:
+        ov["duration"] = float(duration)
+    scenario = load_scenario(config, **ov)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    log_dir = Path(log_dir) if log_dir is not None else out
+    log_dir.mkdir(parents=True, exist_ok=True)
+    if subprocess is None:
+        subprocess = n_envs > 1
+
+    venv = make_vec_env(scenario, n_envs=n_envs, action_mode=action_mode, subprocess=subprocess)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, clip_obs=10.0, gamma=gamma)
+    eval_env = make_vec_env(scenario, n_envs=1, action_mode=action_mode)
+    eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False,
+                            clip_obs=10.0, gamma=gamma)
+    eval_env.seed(seed + 10_000)
+    slots = venv.num_envs
+    n_agents = len(scenario.agent_names)
+
+    if algo == "ppo":
+        n_steps = int(n_steps or max(64, 2048 // slots))
+        model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=int(batch_size or 256),
+                    learning_rate=learning_rate, gamma=gamma, gae_lambda=0.95, n_epochs=10,
+                    clip_range=0.2, ent_coef=0.0, seed=seed, verbose=0, device="cpu",
+                    tensorboard_log=str(log_dir / "tb"))
+    else:
+        model = SAC("MlpPolicy", venv, batch_size=int(batch_size or 256),
+                    learning_rate=learning_rate, gamma=gamma, buffer_size=min(1_000_000,
+                    int(timesteps)), learning_starts=min(1000, int(timesteps) // 10),
+                    seed=seed, verbose=0, device="cpu", tensorboard_log=str(log_dir / "tb"))
+
+    callbacks = [
+        CheckpointCallback(save_freq=max(1, int(checkpoint_freq) // slots),
+                           save_path=str(log_dir / "checkpoints"), name_prefix=algo,
+                           save_vecnormalize=True),
+        EvalCallback(eval_env, n_eval_episodes=int(n_eval_episodes),
+                     eval_freq=max(1, int(eval_freq) // slots), deterministic=True,
+                     best_model_save_path=str(log_dir / "eval"), log_path=str(log_dir / "eval"),
+                     verbose=0),
+    ]
+    if progress_bar:
+        callbacks.append(_progress_callback(int(timesteps)))
+    limiter = None
+    if time_limit is not None:
+        limiter = _time_limit_callback(float(time_limit))
+        callbacks.append(limiter)
+
+    t0 = time.perf_counter()
+    try:
+        model.learn(total_timesteps=int(timesteps), callback=callbacks, tb_log_name=algo,
+                    progress_bar=False)
+        wall = time.perf_counter() - t0
+        model.save(out / "model.zip")
+        venv.save(str(out / "vecnormalize.pkl"))
+    finally:
+        venv.close()
+        eval_env.close()
+
+    from .rl import NormalizedActionParallelEnv
+
+    par = NormalizedActionParallelEnv(scenario, action_mode=action_mode)
+    meta = {
+        "algo": algo,
+        "config": str(config) if isinstance(config, (str, Path)) else None,
+        "overrides": ov,
+        "scenario": scenario.model_dump(mode="json"),
+        "action_mode": action_mode,
+        "action_maps": {ag: m.to_dict() for ag, m in par.action_maps.items()},
+        "observation_shape": list(par.observation_space(par.possible_agents[0]).shape),
+        "agents": list(par.possible_agents),
+        "timesteps": int(model.num_timesteps),
+        "seed": int(seed),
+        "n_envs": int(n_envs),
+        "n_agents": n_agents,
+        "norm_reward": bool(norm_reward),
+        "gamma": gamma,
+        "learning_rate": learning_rate,
+        "n_steps": n_steps if algo == "ppo" else None,
+        "time_limit_s": time_limit,
+        # the run stopped by the time limit equals the run with --timesteps set to this (PPO)
+        "timesteps_updated": int(limiter.completed) if limiter is not None
+        and model.num_timesteps < int(timesteps) else int(model.num_timesteps),
+        "wall_time_s": wall,
+        "env_steps_per_s": model.num_timesteps / wall,
+    }
+    par.close()
+    (out / "train_config.json").write_text(json.dumps(meta, indent=2))
+    return out
+
+
+def _parse_override(text: str) -> tuple[str, Any]:
+    import yaml
+
+    key, sep, val = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"--set: expected KEY=VALUE, got {text!r}")
+    return key, yaml.safe_load(val)
+
+
+def _run(args: argparse.Namespace) -> int:
+    out = train(args.config, args.algo, args.timesteps, args.seed, args.out, n_envs=args.n_envs,
+                duration=args.duration, action_mode=args.action_mode, log_dir=args.log_dir,
+                norm_reward=args.norm_reward, eval_freq=args.eval_freq,
+                checkpoint_freq=args.checkpoint_freq, progress_bar=not args.no_progress,
+                gamma=args.gamma, time_limit=None if args.time_limit is None
+                else 60.0 * args.time_limit,
+                overrides=dict(args.set or []))
+    meta = json.loads((out / "train_config.json").read_text())
+    print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
+          f"{meta['env_steps_per_s']:.0f} env steps/s)")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``train`` sub-command."""
+    p = subparsers.add_parser("train", help="train a shared-parameter SB3 policy (PPO/SAC)",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", required=True, help="scenario YAML")
+    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument("--timesteps", type=int, required=True, help="total env steps")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="output directory (model.zip, ...)")
+    p.add_argument("--n-envs", type=int, default=2, help="env copies (worker processes)")
+    p.add_argument("--duration", type=float, default=None, help="training episode length [s]")
+    p.add_argument("--action-mode", choices=("velocity", "bezier"), default="velocity")
+    p.add_argument("--log-dir", default=None, help="TensorBoard/checkpoints/eval (default OUT)")
+    p.add_argument("--norm-reward", action=argparse.BooleanOptionalAction, default=True,
+                   help="VecNormalize reward scaling for the learner (default on)")
+    p.add_argument("--gamma", type=float, default=0.99, help="discount factor")
+    p.add_argument("--time-limit", type=float, default=None, metavar="MIN",
+                   help="stop after MIN minutes of wall time")
+    p.add_argument("--eval-freq", type=int, default=50_000)
+    p.add_argument("--checkpoint-freq", type=int, default=100_000)
+    p.add_argument("--set", type=_parse_override, action="append", metavar="KEY=VALUE",
+                   help="scenario override, e.g. --set pois.random.count=7")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)

@@ -1,0 +1,158 @@
+"""Write the notebooks in ``notebooks/`` (outputs stripped) from the cell sources below.
+
+Run: ``.venv/bin/python scripts/make_notebooks.py``. Every notebook reads
+``HEATMON_FAST=1`` (set by the tests) to run at reduced durations.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SETUP = '''import os
+from pathlib import Path
+
+# run from the repository root whatever the notebook's folder
+ROOT = Path.cwd() if (Path.cwd() / "configs").exists() else Path.cwd().parent
+os.chdir(ROOT)
+FAST = os.environ.get("HEATMON_FAST") == "1"   # the test suite runs every notebook fast
+import numpy as np
+import matplotlib
+import matplotlib.pyplot as plt
+'''
+
+NOTEBOOKS = {
+    "01_quickstart.ipynb": [
+        ("md", "# heatmon quick start\n\nMake the environment, run the reset/step loop, render a "
+               "frame, and plug in a policy."),
+        ("code", SETUP),
+        ("code", '''import heatmon_env
+
+env = heatmon_env.parallel_env("configs/single_uav.yaml", render_mode="rgb_array", duration=5.0)
+observations, infos = env.reset(seed=0)
+agent = env.possible_agents[0]
+print("agents:", env.possible_agents)
+print("observation space:", env.observation_space(agent))
+print("action space (4 control points, world frame):", env.action_space(agent))
+print("heats from the ground station:", infos[agent]["xi"])'''),
+        ("md", "## The loop with random actions\n\nThe reward is the shared team stage cost "
+               "$-\\int \\xi^T H \\xi\\, dt$ over each control period."),
+        ("code", '''total = 0.0
+while env.agents:
+    actions = {a: env.action_space(a).sample() for a in env.agents}
+    observations, rewards, terminations, truncations, infos = env.step(actions)
+    total += rewards[agent]
+print(f"return {total:.2f}; safety interventions:", infos[agent]["safety"]["totals"])
+plt.imshow(env.render()); plt.axis("off"); plt.show()'''),
+        ("md", "## Plug in a policy\n\nA policy maps one agent's observation and info to its "
+               "action; `make_policy` builds one per agent. The PTF baseline commands "
+               "velocities, so the environment is made in the policy's action mode."),
+        ("code", '''from agents import make_policy
+
+for name in ("ptf", "nmpc"):
+    team = make_policy(name, env.possible_agents)
+    env = heatmon_env.parallel_env("configs/single_uav.yaml", action_mode=team.action_mode,
+                                   duration=3.0 if FAST else 20.0)
+    observations, infos = env.reset(seed=0)
+    team.reset(env, seed=0)
+    total = 0.0
+    while env.agents:
+        observations, rewards, _, _, infos = env.step(team.act(observations, infos))
+        total += rewards[agent]
+    print(f"{name}: return {total:.1f}, final heats {np.round(env.world.xi, 2)}")'''),
+    ],
+    "02_reproduce_paper.ipynb": [
+        ("md", "# The paper's scenarios (Sec. V-VI)\n\nEach scenario of `configs/` under the "
+               "NMPC, with the figures of the paper's Fig. 4-8. `FAST` shortens every run."),
+        ("code", SETUP),
+        ("code", '''from IPython.display import Image, display
+from heatmon_env.rollout import simulate
+from heatmon_env.plots import plot_rollout
+
+OUT = Path("runs/notebook_paper")
+DURATION = 4.0 if FAST else 150.0
+SCENARIOS = ["single_uav", "single_uav_nofly", "uav_ugv", "three_uav_static", "three_uav_kd0",
+             "three_uav_kd1", "two_uav_experiment"]
+if FAST:
+    SCENARIOS = ["single_uav", "three_uav_static"]'''),
+        ("code", '''results = {}
+for name in SCENARIOS:
+    traj = simulate(f"configs/{name}.yaml", "nmpc", duration=DURATION, seed=0)
+    metrics = traj.metrics()
+    results[name] = metrics
+    files = plot_rollout(traj, metrics, OUT / name)
+    print(f"{name}: T_n = {metrics['T_n']:.3f}, T_o = {metrics['T_o']:.3f}, V = {metrics['V']:.3f}")
+    for f in files[:2]:
+        display(Image(filename=str(f)))'''),
+        ("md", "Table II reports, for three UAVs and five POIs, the per-POI covered fraction "
+               "$T_n(i)/T$ and the longest uncovered interval $\\max T_f(i)/T$:"),
+        ("code", '''for name in ("three_uav_kd0", "three_uav_kd1"):
+    if name in results:
+        print(name, "T_n/T:", np.round(results[name]["T_n_i"], 3),
+              "max T_f/T:", np.round(results[name]["T_f_max_i"], 3))'''),
+    ],
+    "03_campaign_analysis.ipynb": [
+        ("md", "# A statistical campaign (Sec. VII)\n\nA small paired campaign, then the "
+               "analysis: Kolmogorov-Smirnov per cell, two-way ANOVA with interaction, simple "
+               "main effects, box and interaction plots. The full design is "
+               "`configs/campaign.yaml` (`heatmon campaign`)."),
+        ("code", SETUP),
+        ("code", '''from heatmon_env import campaign
+
+design = campaign.load_design("configs/campaign.yaml", replicates=2 if FAST else 5,
+                              duration=4.0 if FAST else 60.0, M=[3, 5] if FAST else [5, 7, 9])
+out = Path("runs/notebook_campaign")
+summary = campaign.run_campaign(design, out, workers=2, force=True, progress=False)
+df = campaign.load_results(out)
+df[["controller", "M", "replicate", "T_f", "T_n", "T_o", "V"]].head()'''),
+        ("code", '''campaign.anova_table(df)'''),
+        ("code", '''report = campaign.analyze(out)
+from IPython.display import Image, display
+for png in sorted(out.glob("*.png")):
+    display(Image(filename=str(png)))'''),
+    ],
+    "04_train_rl.ipynb": [
+        ("md", "# Training a learned policy\n\nPPO (stable-baselines3) on the single-UAV "
+               "random-POI scenario, trained against the environment's reward, then compared "
+               "with PTF on held-out seeds."),
+        ("code", SETUP),
+        ("code", '''from agents.train import train
+
+model_dir = train("configs/campaign_scenario.yaml", algo="ppo",
+                  timesteps=2048 if FAST else 200_000, seed=0, out="runs/notebook_ppo",
+                  n_envs=1 if FAST else 2, duration=10.0 if FAST else 60.0)
+print("saved", model_dir)'''),
+        ("code", '''from heatmon_env.rollout import simulate
+
+rows = []
+for seed in (100, 101) if FAST else range(100, 110):
+    for policy in (f"learned:{model_dir}", "ptf"):
+        traj = simulate("configs/campaign_scenario.yaml", policy, duration=5.0 if FAST else 60.0,
+                        seed=seed)
+        m = traj.metrics()
+        rows.append((policy.split(":")[0], seed, m["T_f"], m["T_n"], m["T_o"], m["V"]))
+for r in rows:
+    print("%-8s seed %d  T_f %.2f  T_n %.3f  T_o %.3f  V %.3f" % r)'''),
+    ],
+}
+
+
+def build() -> None:
+    out = ROOT / "notebooks"
+    out.mkdir(exist_ok=True)
+    for name, cells in NOTEBOOKS.items():
+        nb = new_notebook()
+        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                     "language": "python"}
+        nb.cells = [new_markdown_cell(src) if kind == "md" else new_code_cell(src)
+                    for kind, src in cells]
+        nbformat.write(nb, out / name)
+        print("written", out / name)
+
+
+if __name__ == "__main__":
+    build()

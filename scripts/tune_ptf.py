@@ -1,0 +1,157 @@
+"""Tune the PTF gain so its mean velocity V matches the NMPC's at M = 5 (Sec. VII).
+
+The paper tuned the PTF "to obtain similar velocities" to the NMPC's when M = 5. This
+script does it reproducibly:
+
+1. run the NMPC on ``--scenarios`` paired scenarios of M = 5 (the campaign's scenario
+   generator, on a seed stream distinct from the campaign's: ``base_seed + 1``) and take
+   the mean V as the target (or give it with ``--target-v``);
+2. evaluate the PTF's mean V on the same scenarios over a geometric grid of the gain
+   (``--param k`` by default), bracket the target and refine by bisection in log space
+   (V grows monotonically with the gain until the speed limit saturates it);
+3. write the best gain, with the whole tuning record, to ``configs/ptf_tuned.yaml``, which
+   ``configs/campaign.yaml`` reads (``kwargs_file``).
+
+Runs go through the campaign's ``run_one`` on local worker processes.
+
+Usage::
+
+    python scripts/tune_ptf.py                       # 4 scenarios x 60 s, 2 workers
+    python scripts/tune_ptf.py --scenarios 6 --duration 150 --workers 2
+    python scripts/tune_ptf.py --target-v 0.45 --param k --grid 1 2 4 8 16 32
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from heatmon_env.campaign import ProcessExecutor, build_tasks, load_design, run_one
+
+
+def mean_v(design_path: str, controller: dict, m: int, n: int, duration: float, seed: int,
+           ex: ProcessExecutor) -> tuple[float, list[float], float]:
+    """Mean V of one controller over ``n`` paired scenarios of ``m`` POIs."""
+    design = load_design(design_path, replicates=n, duration=duration, M=[m],
+                         controllers=[controller])
+    design.base_seed = seed
+    tasks = build_tasks(design)
+    t0 = time.perf_counter()
+    futs = [ex.submit(run_one, t) for t in tasks]
+    rows = [f.result() for f in futs]
+    retry = [i for i, r in enumerate(rows) if r.get("error")]
+    for i, f in zip(retry, [ex.submit(run_one, tasks[i]) for i in retry]):  # once
+        rows[i] = f.result()
+    bad = [r for r in rows if r.get("error")]
+    if bad:
+        raise RuntimeError(f"{len(bad)} tuning run(s) failed, first: {bad[0]['error']}")
+    vs = [float(r["V"]) for r in rows]
+    return float(np.mean(vs)), vs, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--campaign", default="configs/campaign.yaml", help="campaign design")
+    ap.add_argument("--out", default="configs/ptf_tuned.yaml", help="tuned PTF config")
+    ap.add_argument("--M", type=int, default=5, help="number of POIs to match V at")
+    ap.add_argument("--scenarios", type=int, default=4, help="paired scenarios")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated time per run [s]")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--param", default="k", help="PTF gain to tune (a PTFPolicy argument)")
+    ap.add_argument("--grid", type=float, nargs="+", default=[1, 2, 4, 8, 16, 32, 64],
+                    help="initial geometric grid of the gain")
+    ap.add_argument("--refine", type=int, default=3, help="log-space bisection steps")
+    ap.add_argument("--extend", type=int, default=6,
+                    help="doublings of the gain allowed beyond the grid")
+    ap.add_argument("--target-v", type=float, default=None,
+                    help="NMPC mean V to match (skips the NMPC runs)")
+    ap.add_argument("--target-runs", type=float, nargs="+", default=None,
+                    help="per-scenario NMPC V of an earlier tuning run (target = their mean)")
+    ap.add_argument("--fixed", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="other PTF arguments to fix (YAML values)")
+    args = ap.parse_args(argv)
+
+    fixed = {}
+    for item in args.fixed:
+        key, _, val = item.partition("=")
+        if not key or not _:
+            ap.error(f"--fixed: expected KEY=VALUE, got {item!r}")
+        fixed[key] = yaml.safe_load(val)
+    base = load_design(args.campaign)
+    seed = base.base_seed + 1  # tuning scenarios differ from the campaign's own
+    log: list[dict] = []
+    with ProcessExecutor(args.workers) as ex:
+        if args.target_runs:
+            target, nmpc_vs = float(np.mean(args.target_runs)), list(args.target_runs)
+        elif args.target_v is None:
+            target, vs, wall = mean_v(args.campaign, {"name": "nmpc", "policy": "nmpc"}, args.M,
+                                      args.scenarios, args.duration, seed, ex)
+            print(f"NMPC target V = {target:.4f} m/s over {vs} ({wall:.0f} s)", flush=True)
+            nmpc_vs = vs
+        else:
+            target, nmpc_vs = args.target_v, []
+
+        def evaluate(g: float) -> float:
+            ctrl = {"name": "ptf", "policy": "ptf", "kwargs": {**fixed, args.param: g}}
+            v, vs, wall = mean_v(args.campaign, ctrl, args.M, args.scenarios, args.duration,
+                                 seed, ex)
+            log.append({args.param: float(g), "V": v, "V_runs": vs})
+            print(f"PTF {args.param} = {g:.4g}: V = {v:.4f} (target {target:.4f}, {wall:.0f} s)",
+                  flush=True)
+            return v
+
+        grid = sorted(args.grid)
+        vals = [evaluate(g) for g in grid]
+        # extend the grid upwards while V is still below the target and still growing
+        while (vals[-1] < target and len(grid) < len(args.grid) + args.extend
+               and (len(vals) < 2 or vals[-1] > vals[-2] * 1.02)):
+            grid.append(grid[-1] * 2)
+            vals.append(evaluate(grid[-1]))
+        lo = hi = None
+        for (g0, v0), (g1, v1) in zip(zip(grid, vals), zip(grid[1:], vals[1:])):
+            if (v0 - target) * (v1 - target) <= 0:
+                lo, hi = (g0, v0), (g1, v1)
+                break
+        if lo is not None:
+            for _ in range(args.refine):
+                g = math.sqrt(lo[0] * hi[0])
+                v = evaluate(g)
+                if (lo[1] - target) * (v - target) <= 0:
+                    hi = (g, v)
+                else:
+                    lo = (g, v)
+        else:
+            print("warning: the target V is not bracketed by the grid; taking the closest",
+                  file=sys.stderr)
+    best = min(log, key=lambda r: abs(r["V"] - target))
+    doc = {
+        "policy": "ptf",
+        "kwargs": {**fixed, args.param: float(best[args.param])},
+        "tuning": {
+            "status": "tuned" if lo is not None else "not bracketed",
+            "goal": f"mean V of the PTF = mean V of the NMPC at M = {args.M}",
+            "target_V_nmpc": float(target), "nmpc_V_runs": nmpc_vs,
+            "achieved_V": float(best["V"]), "param": args.param, "M": args.M,
+            "scenarios": args.scenarios, "duration": args.duration, "base_seed": seed,
+            "evaluations": sorted(log, key=lambda r: r[args.param]),
+            "written_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "command": "python scripts/tune_ptf.py " + " ".join(argv or sys.argv[1:]),
+        },
+    }
+    header = ("# PTF gains for the Sec. VII campaign, written by scripts/tune_ptf.py:\n"
+              f"# {args.param} matches the NMPC's mean velocity V at M = {args.M}.\n")
+    Path(args.out).write_text(header + yaml.safe_dump(doc, sort_keys=False))
+    print(f"wrote {args.out}: {args.param} = {best[args.param]:.4g}, V = {best['V']:.4f}"
+          f" (target {target:.4f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

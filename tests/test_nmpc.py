@@ -1,0 +1,274 @@
+"""Behaviour of the decentralised Bezier NMPC (agents/nmpc.py), issue 3."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import heatmon_env
+from agents import nmpc
+from agents.base import make_policy
+from heatmon_env import bezier
+
+CFG = "configs/{}.yaml"
+
+
+def run(config: str, duration: float, policy: str = "nmpc", seed: int = 0, team=None, **kw):
+    """Closed loop; returns the env, the team and the per-step arrays."""
+    env = heatmon_env.parallel_env(CFG.format(config), duration=duration)
+    team = team or make_policy(policy, env.possible_agents, **kw)
+    if team.action_mode != env.action_mode:
+        env = heatmon_env.parallel_env(CFG.format(config), duration=duration,
+                                       action_mode=team.action_mode)
+    obs, infos = env.reset(seed=seed)
+    team.reset(env, seed=seed)
+    pos, vel, theta, ctrl, cost = [env.world.team.p.copy()], [], [], [], 0.0
+    while env.agents:
+        obs, _rew, _term, _trunc, infos = env.step(team.act(obs, infos))
+        w = env.world
+        pos.append(w.team.p.copy())
+        vel.append(w.team.v.copy())
+        theta.append(w.team.theta.copy())
+        ctrl.append(w.control_points.copy())
+        cost += env._last_step.cost
+    return env, team, {"p": np.array(pos), "v": np.array(vel), "theta": np.array(theta),
+                       "cp": np.array(ctrl), "cost": cost}
+
+
+def coverage_entries(env, p: np.ndarray) -> np.ndarray:
+    """How many times each POI became covered (a robot within the coverage radius)."""
+    d = np.linalg.norm(p[:, :, None, :2] - env.world.poi_xy[None, None], axis=-1).min(axis=1)
+    cov = d < env.scenario.coverage_radius
+    return cov[0].astype(int) + (cov[1:] & ~cov[:-1]).sum(axis=0)
+
+
+# ---------------------------------------------------------------------------- unit
+def test_options_validated():
+    with pytest.raises(ValueError, match="unknown option"):
+        nmpc.NMPCPolicy(bogus=1)
+    with pytest.raises(ValueError, match="max_iter"):
+        nmpc.NMPCPolicy(max_iter=0)
+    with pytest.raises(ValueError, match="solver"):
+        nmpc.NMPCPolicy(solver="snopt")
+
+
+def test_first_solve_continuity_and_limits():
+    """c0, c1, c2 follow (18)-(20) and the predicted motion respects (9)-(11)."""
+    env = heatmon_env.parallel_env(CFG.format("single_uav"), duration=1.0)
+    pol = nmpc.NMPCPolicy(solver="sqp")
+    obs, infos = env.reset(seed=0)
+    pol.reset(env, "uav_0")
+    info = infos["uav_0"]
+    cp = pol.act(obs["uav_0"], info).reshape(4, 3)
+    tf = env.scenario.horizon
+    prev = info["control_points"]
+    np.testing.assert_allclose(cp[0], info["position"])  # (18)
+    np.testing.assert_allclose(cp[1], info["position"] + tf / 3 * info["velocity"])  # (19)
+    a_prev = bezier.acceleration(prev, env.scenario.control_dt, tf)
+    np.testing.assert_allclose(bezier.acceleration(cp, 0.0, tf), a_prev, atol=1e-9)  # (20)
+    t = np.arange(1, 31) * 0.05
+    p, v, a = (f(cp, t, tf) for f in (bezier.position, bezier.velocity, bezier.acceleration))
+    tol = 1e-4
+    assert np.abs(v[:, :2]).max() <= 0.7 + tol and np.abs(a).max() <= 2.0 + tol
+    assert (p >= -tol).all() and (p[:, 0] <= 2.5 + tol).all() and (p[:, 1] <= 4.5 + tol).all()
+    # it moves towards the heat: the curve's end point leaves the start
+    assert np.linalg.norm(cp[3, :2] - cp[0, :2]) > 0.05
+    st = pol.stats()
+    assert st["solves"] == 1 and st["failures"] == 0 and st["success"] == [True]
+    assert set(st["cost_terms"]) == set(nmpc.COST_TERMS)
+    json.dumps(st)  # serialisable
+
+
+def test_problem_is_cached_across_episodes_and_agents():
+    env = heatmon_env.parallel_env(CFG.format("three_uav_kd1"), duration=0.2)
+    team = make_policy("nmpc", env.possible_agents, solver="sqp")
+    env.reset(seed=0)
+    team.reset(env, seed=0)
+    probs = {id(p.problem) for p in team.policies.values()}
+    assert len(probs) == 1  # same structure -> one problem
+    first = next(iter(team.policies.values())).problem
+    env.reset(seed=1)
+    team.reset(env, seed=1)
+    assert next(iter(team.policies.values())).problem is first
+
+
+def test_random_pois_only_change_parameters():
+    """campaign scenario: a new episode's POIs are parameters, the NLP is reused."""
+    env = heatmon_env.parallel_env(CFG.format("campaign_scenario"), duration=0.5)
+    pol = nmpc.NMPCPolicy(solver="sqp")
+    sols = []
+    for seed in (0, 1):
+        obs, infos = env.reset(seed=seed)
+        pol.reset(env, "uav_0")
+        prob = pol.problem
+        while env.agents:
+            a = pol.act(obs["uav_0"], infos["uav_0"])
+            obs, _, _, _, infos = env.step({"uav_0": a})
+        sols.append(a)
+        assert pol.problem is prob
+        assert pol.stats()["failures"] == 0
+    assert not np.allclose(sols[0], sols[1])
+
+
+def test_heat_prediction_matches_environment():
+    """The NLP's heat cost equals an RK4 integration of heat_rate along the own curve."""
+    from heatmon_env.heat import heat_rate, rk4_step
+
+    env = heatmon_env.parallel_env(CFG.format("single_uav"), duration=1.0)
+    pol = nmpc.NMPCPolicy(solver="sqp")
+    obs, infos = env.reset(seed=0)
+    pol.reset(env, "uav_0")
+    info = infos["uav_0"]
+    pol.act(obs["uav_0"], info)
+    x = np.array([1.8, 1.2, 1.0, 0.0])
+    p, _prev = pol._parameters(info)
+    cp = pol._control_points(x, p)
+    terms = np.asarray(pol.problem.terms(x, p)).ravel()
+    hp = env.world.heat_params
+    xi = np.asarray(info["xi"], float)
+    tf, dt = env.scenario.horizon, 0.05
+    cost = 0.0
+    for k in range(30):
+        def f(xi_, stage, k=k):
+            t = (k + stage / 2) * dt
+            return heat_rate(xi_, info["poi_xy"], bezier.position(cp, t, tf)[None, :2], **hp)
+        xi = rk4_step(f, xi, dt)
+        cost += xi @ xi
+    assert terms[0] == pytest.approx(cost, rel=1e-9)
+
+
+def test_failure_fallback_is_continuous_and_counted():
+    """A failing solve returns the previous curve re-issued one period later."""
+    env = heatmon_env.parallel_env(CFG.format("single_uav"), duration=0.5)
+    pol = nmpc.NMPCPolicy(solver="sqp")
+    obs, infos = env.reset(seed=0)
+    pol.reset(env, "uav_0")
+    for _ in range(3):
+        obs, _, _, _, infos = env.step({"uav_0": pol.act(obs["uav_0"], infos["uav_0"])})
+    pol._call_solver = lambda x0, p: ({"x": np.full_like(x0, np.nan)}, {"success": True})
+    info = infos["uav_0"]
+    cp = pol.act(obs["uav_0"], info).reshape(4, 3)
+    expect = bezier.resample(info["control_points"], 0.05, 1.5)
+    np.testing.assert_allclose(cp, expect)
+    st = pol.stats()
+    assert st["failures"] == 1 and st["success"][-1] is False
+
+
+def test_jit_falls_back_without_compiler(monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    env = heatmon_env.parallel_env(CFG.format("single_uav"), duration=0.1, **{"pois.xi0": 4.0})
+    nmpc.clear_cache()
+    pol = nmpc.NMPCPolicy(solver="sqp", jit=True)
+    obs, infos = env.reset(seed=0)
+    with pytest.warns(RuntimeWarning, match="jit"):
+        pol.reset(env, "uav_0")
+    pol.act(obs["uav_0"], infos["uav_0"])
+    st = pol.stats()
+    assert st["jit"] is False and st["failures"] == 0
+    nmpc.clear_cache()
+
+
+def test_ipopt_option_solves():
+    _env, team, _out = run("single_uav", 0.5, solver="ipopt")
+    st = team.stats()["uav_0"]
+    assert st["solver"] == "ipopt" and st["failures"] == 0 and st["solves"] == 10
+    assert max(st["iterations"]) < 100
+
+
+# ---------------------------------------------------------------------------- closed loop
+@pytest.mark.slow
+def test_single_uav_60s_covers_every_poi_twice_within_limits():
+    env, team, out = run("single_uav", 60.0, solver="sqp")
+    entries = coverage_entries(env, out["p"])
+    assert (entries >= 2).all(), entries
+    v, tol = out["v"], 0.05
+    assert np.abs(v[:, 0, :2]).max() <= 0.7 + tol  # |v_x|, |v_y| <= v_xy_max
+    acc = np.diff(out["v"][:, 0], axis=0) / 0.05
+    assert np.abs(acc).max() <= 2.0 + 1e-6  # period-mean of |a_k| <= a_max
+    st = team.stats()["uav_0"]
+    assert st["failures"] <= 0.02 * st["solves"]
+    # lower heat cost than hovering at the start
+    _, _, hover = run("single_uav", 60.0, policy="hover")
+    assert out["cost"] < hover["cost"]
+
+
+@pytest.mark.slow
+def test_three_uav_static_deployment():
+    env, _team, out = run("three_uav_static", 30.0, solver="sqp")
+    poi = env.world.poi_xy
+    final = out["p"][-1, :, :2]
+    d = np.linalg.norm(final[:, None] - poi[None], axis=-1)  # (N, M)
+    nearest = d.argmin(axis=1)
+    assert len(set(nearest.tolist())) == 3, nearest  # distinct POIs
+    assert d.min(axis=1).max() < 0.1, d
+    assert np.abs(env.world.xi).max() < 0.05, env.world.xi
+    # settled: the last second stays within 0.1 m
+    assert np.linalg.norm(out["p"][-20:, :, :2] - final, axis=-1).max() < 0.1
+
+
+@pytest.mark.slow
+def test_three_uav_kd1_no_collision_every_poi_visited():
+    env, team, out = run("three_uav_kd1", 30.0, solver="sqp")
+    p = out["p"]
+    dmin = min(np.linalg.norm(p[:, i] - p[:, j], axis=-1).min()
+               for i in range(3) for j in range(i + 1, 3))
+    assert dmin > 0.9 * env.scenario.safety_distance, dmin
+    assert (coverage_entries(env, p) >= 1).all()
+    for st in team.stats().values():
+        assert st["failures"] <= 0.02 * st["solves"]
+
+
+@pytest.mark.slow
+def test_uav_ugv_both_move_and_ugv_limits():
+    env, team, out = run("uav_ugv", 30.0, solver="sqp")
+    p = out["p"]
+    travel = np.linalg.norm(np.diff(p[:, :, :2], axis=0), axis=-1).sum(axis=0)
+    assert (travel > 1.0).all(), travel
+    ugv = env.world.team.ugv[0]
+    # executed linear and angular velocity of the unicycle, from P's motion and heading
+    th = out["theta"][:, ugv]
+    omega = np.diff(np.unwrap(th)) / 0.05
+    vP = out["v"][:, ugv, :2]
+    b = env.scenario.robots[ugv].b
+    v_lin = vP[:, 0] * np.cos(th) + vP[:, 1] * np.sin(th)  # v = v_P . heading
+    assert np.abs(v_lin).max() <= 0.5 + 1e-6
+    assert np.abs(omega).max() <= 1.5 + 1e-6
+    assert out["p"][:, ugv, 2].max() == 0.0 and np.allclose(out["cp"][:, ugv, :, 2], 0.0)
+    del b
+    st = team.stats()
+    assert all(s["failures"] <= 0.05 * s["solves"] for s in st.values())
+
+
+class _Flaky(nmpc.NMPCPolicy):
+    """Every other solve runs with an iteration limit of one."""
+
+    def reset(self, env, agent, seed=None):
+        super().reset(env, agent, seed)
+        self._good = self.problem
+        self._bad = nmpc.build_problem(
+            nmpc._Structure(**{**self.problem.structure.__dict__, "max_iter": 1}))
+        self._n = 0
+
+    def _call_solver(self, x0, p):
+        self._n += 1
+        self.problem = self._bad if self._n % 2 == 0 else self._good
+        try:
+            return super()._call_solver(x0, p)
+        finally:
+            self.problem = self._good
+
+
+@pytest.mark.slow
+def test_injected_failures_are_counted_and_rollout_finishes():
+    env = heatmon_env.parallel_env(CFG.format("single_uav"), duration=5.0)
+    from agents.base import TeamPolicy
+
+    team = TeamPolicy(lambda a: _Flaky(solver="ipopt"), env.possible_agents)
+    _env, team, out = run("single_uav", 5.0, team=team)
+    st = team.stats()["uav_0"]
+    assert st["solves"] == 100
+    assert 10 <= st["failures"] <= 50  # most of the 50 limited solves, none of the others
+    assert all(st["success"][0::2])
+    assert np.isfinite(out["p"]).all()

@@ -1,0 +1,148 @@
+"""The fast paths of the simulator agree with the plain ones.
+
+* a whole control period fused into one CasADi function (UAV teams) equals the
+  physics steps one by one;
+* the exact per-robot solution of the safety QP equals OSQP's;
+* the gathered observations equal the documented layout built agent by agent;
+* all agents' Bezier actions taken at once equal the one-by-one path.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+
+import heatmon_env
+from heatmon_env import load_scenario
+from heatmon_env.world import World
+
+
+def team_scenario(kinds=("uav", "uav", "uav"), safety=True, no_fly=True) -> dict:
+    starts = [[1.0, 1.0, 1.0], [3.0, 3.0, 1.0], [5.0, 1.5, 1.0], [1.5, 4.5, 0.0]]
+    robots = [{"kind": k, "start": starts[j], "safety": {"enabled": safety}}
+              for j, k in enumerate(kinds)]
+    d = {"area": {"lx": 6.0, "ly": 6.0, "lz": 3.0}, "duration": 100.0,
+         "safety_distance": 0.5,
+         "pois": {"positions": [[2.0, 2.0], [4.0, 4.5], [1.0, 5.0]], "xi0": 3.0},
+         "robots": robots}
+    if no_fly:
+        d["no_fly_zones"] = [{"center": [3.0, 1.0], "radius": 0.5}]
+    return d
+
+
+def random_curves(rng, world, steps):
+    hi = np.array([world.scenario.area.lx, world.scenario.area.ly, world.scenario.area.lz])
+    return [rng.uniform(0.0, hi, (world.n, 4, 3)) for _ in range(steps)]
+
+
+@pytest.mark.parametrize("safety", [True, False])
+def test_fused_period_equals_step_by_step(safety):
+    sc = load_scenario(team_scenario(safety=safety))
+    fused, loop = World(sc), World(sc)
+    assert fused._fused
+    loop._fused = False
+    rng = np.random.default_rng(0)
+    fused.reset(np.random.default_rng(1))
+    loop.reset(np.random.default_rng(1))
+    for cp in random_curves(rng, fused, 40):
+        a, b = fused.step(cp), loop.step(cp)
+        np.testing.assert_allclose(fused.team.p, loop.team.p, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fused.team.v, loop.team.v, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fused.xi, loop.xi, rtol=0, atol=1e-9)
+        assert a.cost == pytest.approx(b.cost, rel=1e-12, abs=1e-12)
+        assert a.cbf_min.keys() == b.cbf_min.keys()
+        for key in a.cbf_min:
+            np.testing.assert_allclose(a.cbf_min[key], b.cbf_min[key], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(a.interventions, b.interventions)
+        assert a.qp_failures == b.qp_failures
+    assert fused.safety.stats.as_dict() == loop.safety.stats.as_dict()
+    if safety:
+        assert fused.safety.stats.solves > 0  # the QP was really exercised
+
+
+@pytest.mark.parametrize("kinds", [("uav", "uav", "uav"), ("uav", "uav", "ugv")])
+def test_exact_qp_solution_matches_osqp(kinds):
+    """Random states and nominal inputs: the per-robot KKT solution is OSQP's."""
+    sc = load_scenario(team_scenario(kinds=kinds))
+    w = World(sc)
+    w.reset(np.random.default_rng(0))
+    sf, team = w.safety, w.team
+    rng = np.random.default_rng(2)
+    nc, nv = sf.n_cbf, sf.n_var
+    compared = 0
+    for trial in range(150):
+        team.p[:] = rng.uniform([0.3, 0.3, 0.3], [5.7, 5.7, 2.7], (team.n, 3))
+        if trial % 2:
+            team.p[1] = team.p[0] + rng.normal(0.0, 0.5, 3)  # a close pair
+        team.p[team.ugv, 2] = 0.0
+        np.clip(team.p, 0.05, [5.95, 5.95, 2.95], out=team.p)
+        team.v[:] = rng.normal(0.0, 0.4, (team.n, 3))
+        team.v[team.ugv, 2] = 0.0
+        u_nom = rng.normal(0.0, 5.0, (team.n, 3))
+        u_nom[team.ugv, 2] = 0.0
+        solves = sf.stats.solves
+        sf.filter_rows(u_nom)
+        if sf.stats.solves == solves:
+            continue  # the clipped nominal input was the solution
+        x_nom = u_nom[sf._flat_robot, sf._flat_comp]
+        out = sf._rows_fn.res[0]
+        x_exact = sf._solve_local(x_nom, out[nc * nv + 2 * nc + nv + 1:])
+        x_osqp = sf._solve_osqp(x_nom)
+        if x_exact is None or x_osqp is None:
+            continue
+        assert np.all(sf.A[:nc] @ x_exact <= sf.upper[:nc] + 1e-7)
+        np.testing.assert_allclose(x_exact, x_osqp, rtol=0, atol=1e-5)
+        compared += 1
+    assert compared >= 20
+
+
+def reference_observation(env, agent):
+    """The documented observation layout, built agent by agent."""
+    w = env.world
+    p, v, th = w.team.p, w.team.v, w.team.theta
+    j = env._index[agent]
+    xi = np.clip(w.xi, *env._xi_bounds)
+    rel_poi = w.poi_xy - p[j, :2]
+    parts = [p[j], np.clip(v[j], -5.0, 5.0), [np.cos(th[j]), np.sin(th[j])],
+             [min(w.t / env.scenario.duration, 1.0)], np.column_stack([rel_poi, xi]).ravel()]
+    for r in range(env.n_agents):
+        if r != j:
+            parts += [p[r] - p[j], (w.control_points[r] - p[j]).ravel()]
+    o = np.concatenate(parts).astype(np.float32)
+    return np.clip(o, env._obs_lo, env._obs_hi)
+
+
+@pytest.mark.parametrize("path", ["configs/uav_ugv.yaml", "configs/three_uav_kd1.yaml"])
+def test_gathered_observations_follow_layout(path):
+    env = heatmon_env.parallel_env(path, duration=2.0)
+    obs, _ = env.reset(seed=4)
+    for _ in range(5):
+        for ag in env.agents:
+            np.testing.assert_array_equal(obs[ag], reference_observation(env, ag))
+        obs, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
+
+
+def test_batched_bezier_actions_equal_one_by_one():
+    env = heatmon_env.parallel_env(team_scenario())
+    env.reset(seed=0)
+    acts = {a: env.action_space(a).sample() * 1.3 - 0.5 for a in env.agents}  # some clipped
+    acts = dict(reversed(list(acts.items())))  # any key order
+    a = env.world.control_points.copy()
+    b = a.copy()
+    assert env._bezier_actions(acts, a)
+    env._actions_one_by_one(acts, b)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_copied_env_continues_identically():
+    # (the OSQP solver object of a safety layer cannot be copied)
+    env = heatmon_env.parallel_env(team_scenario(safety=False))
+    env.reset(seed=0)
+    twin = copy.deepcopy(env)
+    for k in range(3):
+        acts = {a: env.action_space(a).sample() for a in env.agents}
+        o1, r1, *_ = env.step(acts)
+        o2, r2, *_ = twin.step(acts)
+        assert r1 == r2
+        for ag in o1:
+            np.testing.assert_array_equal(o1[ag], o2[ag])
