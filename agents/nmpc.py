@@ -711,7 +711,7 @@ class NMPCPolicy(Policy):
         p, prev = self._parameters(info)
         x0 = self._initial_guess(prev, p, info)
         ok, status, iters = False, "exception", 0
-        terms = [float("nan")] * len(COST_TERMS)
+        terms: list[float] | None = None
         try:
             res, stats = self._call_solver(x0, p)
             x = np.asarray(res["x"], float).ravel()
@@ -771,7 +771,7 @@ class NMPCPolicy(Policy):
             "iterations": [int(i) for i in self._iters],
             "status": list(self._status),
             "success": [bool(s) for s in self._success],
-            "cost_terms": {name: [float(t[i]) for t in self._terms]
+            "cost_terms": {name: [None if t is None else float(t[i]) for t in self._terms]
                            for i, name in enumerate(COST_TERMS)},
         }
         if times.size:

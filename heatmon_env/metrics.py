@@ -243,7 +243,8 @@ def compute_metrics(t: ArrayLike, robot_xy: ArrayLike, robot_vxy: ArrayLike,
         covered fraction T_n(i)/T; ``T_f_max_i`` (M,) longest uncovered interval / T;
         ``T_f_i`` (M,) the same in seconds; ``V_robot`` (N,) per-robot time-mean speed;
         ``T_n_star`` (K,) [s] and its slope before clipping ``T_n_star_rate``
-        (``1/M - T_min/T``); ``T_min`` [s] (None when V = 0); ``L_min`` [m]; ``path_order`` (list); ``series``:
+        (``1/M - T_min/T``); ``T_min`` [s] (None when V = 0); ``L_min`` [m];
+        ``path_order`` (list); ``radius``; ``series``:
         ``t`` (K,), ``T_n_i`` (K, M) cumulative covered time [s], ``T_f_max_i`` (K, M)
         running maximum of the uncovered interval, the ongoing one included [s].
     """

@@ -153,7 +153,8 @@ def plot_cbf(traj: "Trajectory", path: "str | Path", kind: str = "no_fly") -> Pa
     others = traj.cbf_other.get(kind, np.arange(h.shape[1]))
     for r in range(h.shape[1]):
         name = traj.agents[int(robots[r])] if len(traj.agents) > int(robots[r]) else robots[r]
-        ax.plot(traj.t, h[:, r], lw=1.0, label=f"{name} / {int(others[r])}")
+        what = "zone" if kind == "no_fly" else ("axis" if kind == "boundary" else "robot")
+        ax.plot(traj.t, h[:, r], lw=1.0, label=f"{name} / {what} {int(others[r])}")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"h ({kind})")

@@ -272,3 +272,31 @@ def test_injected_failures_are_counted_and_rollout_finishes():
     assert 10 <= st["failures"] <= 50  # most of the 50 limited solves, none of the others
     assert all(st["success"][0::2])
     assert np.isfinite(out["p"]).all()
+
+
+def test_buffered_halfspace_constraint_holds():
+    """(21): the predicted positions stay r_s behind the moving bisector plane."""
+    env = heatmon_env.parallel_env(CFG.format("two_uav_experiment"), duration=0.5,
+                                   **{"robots.1.start": [1.0, 2.0, 1.0]})
+    team = make_policy("nmpc", env.possible_agents, solver="sqp")
+    obs, infos = env.reset(seed=0)
+    team.reset(env, seed=0)
+    tf, dtc = env.scenario.horizon, env.scenario.control_dt
+    t = np.arange(1, 31) * 0.05
+    for _ in range(5):
+        acts = team.act(obs, infos)
+        for ag, a in acts.items():
+            info = infos[ag]
+            r_s = team.policies[ag].config.r_s
+            cp = a.reshape(4, 3)
+            (other,) = info["others"].values()
+            p_r = bezier.position(other["control_points"], t + dtc, tf)[:, :2]
+            p_i0 = info["position"][:2]
+            p_ri = p_r - p_i0
+            p = bezier.position(cp, t, tf)[:, :2]
+            lhs = np.einsum("kd,kd->k", p - (p_r + p_i0) / 2, p_ri) + r_s * np.linalg.norm(
+                p_ri, axis=1)
+            slack = team.policies[ag].stats()["cost_terms"]["slack"][-1]
+            assert lhs.max() <= 1e-4 + (slack > 0) * 1e-2, (ag, lhs.max())
+        obs, _, _, _, infos = env.step(acts)
+    assert all(s["failures"] == 0 for s in team.stats().values())

@@ -18,8 +18,10 @@ from heatmon_env.world import World
 
 
 def team_scenario(kinds=("uav", "uav", "uav"), safety=True, no_fly=True) -> dict:
+    """Three robots; ``safety`` True, False or "mixed" (the second robot without)."""
     starts = [[1.0, 1.0, 1.0], [3.0, 3.0, 1.0], [5.0, 1.5, 1.0], [1.5, 4.5, 0.0]]
-    robots = [{"kind": k, "start": starts[j], "safety": {"enabled": safety}}
+    robots = [{"kind": k, "start": starts[j],
+               "safety": {"enabled": bool(safety) and not (safety == "mixed" and j == 1)}}
               for j, k in enumerate(kinds)]
     d = {"area": {"lx": 6.0, "ly": 6.0, "lz": 3.0}, "duration": 100.0,
          "safety_distance": 0.5,
@@ -35,7 +37,7 @@ def random_curves(rng, world, steps):
     return [rng.uniform(0.0, hi, (world.n, 4, 3)) for _ in range(steps)]
 
 
-@pytest.mark.parametrize("safety", [True, False])
+@pytest.mark.parametrize("safety", [True, False, "mixed"])
 def test_fused_period_equals_step_by_step(safety):
     sc = load_scenario(team_scenario(safety=safety))
     fused, loop = World(sc), World(sc)
