@@ -8,9 +8,9 @@ batch of curves ``(..., 4, d)``.
 
 from __future__ import annotations
 
-import numpy as np
 from math import comb
 
+import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [

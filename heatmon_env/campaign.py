@@ -1228,7 +1228,7 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict:
               f" {design.get('duration')} s, base seed {design.get('base_seed')}, coverage"
               f" radius {design.get('radius')} m. Runs analysed: {len(df)} of {n_design}"
               f" ({n_err} errored, {n_design - len(allrows)} missing).")
-    ks_fail = ks[ks["normal"] == False]
+    ks_fail = ks[~ks["normal"].astype(bool)]
     ks_note = (f"{len(ks) - len(ks_fail)} of {len(ks)} cells pass the one-sample KS test at"
                f" {alpha}" + (": failing " + ", ".join(
                    f"{r.controller}/M={r.M}/{r.metric}" for r in ks_fail.itertuples())

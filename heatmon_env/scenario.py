@@ -169,7 +169,9 @@ class NMPCConfig(_Strict):
     buffered_halfspace: bool = False
     planar_halfspace: bool = False
     r_s: float = Field(default=0.3, gt=0)
-    solver: Literal["ipopt", "sqp"] = "ipopt"
+    solver: Literal["ipopt", "sqp"] = Field(
+        default="sqp", description="sqp: CasADi sqpmethod + qpOASES (fast); ipopt: Ipopt + MUMPS"
+    )
     max_iter: int = Field(default=100, ge=1)
     jit: bool = False
 
@@ -311,7 +313,9 @@ class Scenario(_Strict):
                     )
             dt = r.nmpc.dt or self.control_dt
             if dt > self.horizon:
-                raise ValueError(f"robots[{j}].nmpc.dt: must be <= horizon {self.horizon}, got {dt}")
+                raise ValueError(
+                    f"robots[{j}].nmpc.dt: must be <= horizon {self.horizon}, got {dt}"
+                )
         for k, z in enumerate(self.no_fly_zones):
             if len(z.center) != 2:
                 raise ValueError(f"no_fly_zones[{k}].center: must be [x, y], got {z.center}")

@@ -1,6 +1,5 @@
 """Every notebook runs top to bottom (at reduced durations, HEATMON_FAST=1)."""
 
-import os
 from pathlib import Path
 
 import nbformat
