@@ -1,5 +1,8 @@
 # Sec. V-A, second test: as single_uav plus a circular no-fly zone over one POI.
 # The NMPC is unaware of the zone; only the safety layer keeps the UAV out (32)-(34).
+# The zone's centre is not printed; it sits over POI 5 in the corner. Over the central POI
+# a 1 m zone closes the 2.5 m wide map to 0.25 m gaps and the UAV stalls at its edge
+# (docs/reproduction.md).
 name: single_uav_nofly
 area: {lx: 2.5, ly: 4.5, lz: 3.0}
 control_dt: 0.05
@@ -12,7 +15,7 @@ pois:
   xi0: 5.0
 heat: {k_r: 1.0, k_d: 1.0, k_sigma: 0.314, sigma_min: 0.1, sigma_max: 0.5, H: 1.0}
 no_fly_zones:
-  - {center: [1.25, 2.25], radius: 1.0, covers_pois: true}
+  - {center: [2.0, 4.0], radius: 1.0, covers_pois: true}
 robots:
   - name: uav_0
     kind: uav
