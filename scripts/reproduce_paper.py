@@ -30,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", default=None)
     args = ap.parse_args(argv)
     out = Path(args.out)
-    summary = {}
+    old = out / "summary.json"
+    summary = json.loads(old.read_text()) if old.exists() else {}  # --only updates entries
     for name in args.only or SCENARIOS:
         run = Path(args.runs) / name
         code = heatmon(["rollout", "--config", f"configs/{name}.yaml", "--policy", "nmpc",
