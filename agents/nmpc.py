@@ -731,7 +731,7 @@ class NMPCPolicy(Policy):
             self.failures += 1
             self._lam_x[:] = 0.0
             self._lam_g[:] = 0.0
-            cp = bezier.resample(prev, st.control_dt, st.horizon)  # fallback, decision 8
+            cp = bezier.resample(prev, st.control_dt, st.horizon)  # failure fallback (docs/nmpc.md)
         out = np.zeros((4, 3))
         out[:, :pr.d] = cp
         self._times.append(time.perf_counter() - t0)

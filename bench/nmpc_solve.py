@@ -1,4 +1,4 @@
-"""Benchmark of the NMPC solve (issue 3).
+"""Benchmark of the NMPC solve: per-solve times, real-time factors, scaling.
 
 Per-solve wall time (median, p95, max) and iterations over closed loops of
 ``single_uav``, ``three_uav_kd1`` (per agent) and ``uav_ugv`` for each solver option;

@@ -137,7 +137,7 @@ def resample(control_points: ArrayLike, elapsed: float, horizon: float) -> NDArr
     the old curve (what :func:`split` gives), beyond that the same polynomial continues.
     Position, velocity and acceleration at the new start equal those of the old curve
     at ``elapsed``, so a held curve stays continuous with the executed motion. Used as
-    the NMPC's failure fallback (SPEC decision 8).
+    the NMPC's failure fallback (docs/nmpc.md).
 
     Parameters
     ----------

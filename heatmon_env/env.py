@@ -38,7 +38,7 @@ class HeatMonitoringEnv(ParallelEnv):
     ``[c0, c1, c2, c3]`` flattened (x, y, z each; a UGV ignores z), bounded by the area
     (8); actions outside are clipped. ``action_mode="velocity"``: ``Box(3,)``, a velocity
     command ``(v_x, v_y, v_z)`` within the robot's limits, turned into the straight
-    curve ``c_p = p + (p / 3) T_f v`` from the current position.
+    curve ``c_k = p + (k / 3) T_f v``, k = 0..3, from the current position ``p``.
 
     ## Observation space
     ``Box(9 + 3 M + 15 (N - 1),)`` float32, every entry bounded. For agent j, in order:

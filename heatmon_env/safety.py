@@ -1,4 +1,4 @@
-"""CBF-QP safety filter of Sec. III-F, (22)-(25) and (32)-(34), solved with OSQP.
+"""CBF-QP safety filter of Sec. III-F, (22)-(25) and (32)-(34): exact per robot, OSQP fallback.
 
 One QP holds the inputs of every robot whose safety layer is enabled (UAV: 3
 acceleration components; UGV: 2 components of the point-P velocity)::

@@ -2,7 +2,7 @@
 
 A scenario is loaded from YAML (or a dict) by :func:`load_scenario`. Every field is
 checked; a bad value raises :class:`ScenarioError` naming the field and the allowed
-range, e.g. ``heat.sigma_min: must be > 0 and <= heat.sigma_max (got -0.1)``.
+range, e.g. ``heat.sigma_min: must be > 0 (got -0.1)``.
 
 Layout (see ``configs/single_uav.yaml`` for a complete example)::
 

@@ -159,4 +159,6 @@ def test_shortest_open_path_heuristic_beyond_limit():
     with pytest.warns(UserWarning, match="heuristic"):
         approx, order = shortest_open_path(q, exact_limit=6)
     assert sorted(order) == list(range(8))
-    assert approx >= exact - 1e-9
+    length = sum(np.linalg.norm(q[a] - q[b]) for a, b in zip(order[:-1], order[1:]))
+    assert approx == pytest.approx(length)  # the reported length is the order's length
+    assert exact - 1e-9 <= approx <= 1.5 * exact

@@ -1,4 +1,4 @@
-"""Behaviour of the decentralised Bezier NMPC (agents/nmpc.py), issue 3."""
+"""Behaviour of the decentralised Bezier NMPC (agents/nmpc.py) in closed loop and alone."""
 
 from __future__ import annotations
 

@@ -127,11 +127,13 @@ def test_infeasible_qp_is_survived_and_counted():
     w.reset(np.random.default_rng(0))
     w.team.v[0] = [1.5, 0, 0]
     w.team.v[1] = [-1.5, 0, 0]
+    per_step = []
     for _ in range(5):
         res = w.step(bezier.constant_velocity(w.team.p, w.team.v.copy(), w.horizon))
         assert np.all(np.isfinite(w.team.p))
+        per_step.append(res.qp_failures)
     assert w.safety.stats.failures > 0
-    assert res.qp_failures >= 0
+    assert sum(per_step) == w.safety.stats.failures  # every failure is reported in its step
 
 
 def test_safety_off_equals_safety_on_when_inactive():

@@ -164,7 +164,6 @@ def test_ppo_run_saves_and_reloads(trained):
     got_zip = np.array([a_zip.normalized_action(o) for o in obs])
     np.testing.assert_allclose(got_dir, np.clip(ref, -1, 1), atol=1e-6)
     np.testing.assert_array_equal(got_dir, got_zip)
-    np.testing.assert_array_equal(got_dir, np.array([a_dir.normalized_action(o) for o in obs]))
 
 
 @pytest.mark.slow
@@ -210,5 +209,7 @@ def test_rollout_cli_with_learned_policy(trained, tmp_path):
                      "--seed", "2", "--out", str(out), "--no-progress"]) == 0
         outs[spec] = sorted(p.name for p in out.iterdir())
         rep = json.loads((out / "metrics.json").read_text())
-        assert np.isfinite(rep["T_o"]) and rep["V"] >= 0
+        assert np.isfinite(rep["T_o"])
+        if spec == "hover":
+            assert rep["V"] == pytest.approx(0.0, abs=1e-9)
     assert outs[f"learned:{trained}"] == outs["hover"]
