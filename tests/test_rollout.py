@@ -13,7 +13,7 @@ import pytest
 from agents.base import Policy, TeamPolicy
 from heatmon_env import bezier
 from heatmon_env.cli import main
-from heatmon_env.rollout import Trajectory, simulate
+from heatmon_env.rollout import Trajectory, simulate, trajectory_metrics
 
 CFG = "configs/single_uav.yaml"
 NOFLY = "configs/single_uav_nofly.yaml"
@@ -136,6 +136,9 @@ def _check_run_dir(d, k: int, n: int, m: int) -> dict:
     assert "totals" in rep["safety"] and "solver" in rep
     tr = Trajectory.load(d / "trajectory.npz")
     assert tr.p.shape == (k, n, 3) and tr.xi.shape == (k, m)
+    again = trajectory_metrics(tr)  # the report is the metrics of the saved trajectory
+    for key in ("T_f", "T_n", "T_o", "V"):
+        assert rep[key] == pytest.approx(again[key], rel=1e-9, abs=1e-12)
     return rep
 
 
@@ -187,7 +190,10 @@ def test_cli_compare_nmpc_ptf(tmp_path):
     code = main(["compare", "--config", CFG, "--policies", "nmpc,ptf", "--duration", "2",
                  "--out", str(out), "--no-progress"])
     assert code == 0
-    _check_run_dir(out / "nmpc", 41, 1, 5)
+    rep = _check_run_dir(out / "nmpc", 41, 1, 5)
     _check_run_dir(out / "ptf", 41, 1, 5)
+    stats = Trajectory.load(out / "nmpc" / "trajectory.npz").policy_stats["uav_0"]
+    assert stats["solves"] == 40 and stats["failures"] == 0  # one solve per control step
+    assert rep["policy"] == "nmpc"
     text = (out / "comparison.md").read_text()
     assert "| nmpc |" in text and "| ptf |" in text
