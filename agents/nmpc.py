@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from heatmon_env import bezier
+from heatmon_env.heat import rk4_heats_casadi
 from heatmon_env.scenario import NMPCConfig
 
 from .base import Policy, register_policy
@@ -278,46 +279,21 @@ def _build(st: _Structure) -> _Problem:
     poi = ca.reshape(par("poi"), 2, m)
     g = ca.reshape(par("gains"), 6, m)
     hw = par("h")
-    k_r, k_d, k_s, s_min, s_max, l_max = (g[i, :].T for i in range(6))
-    n_rob = no + 1
 
-    def geometry(q: int) -> tuple[ca.SX, ca.SX]:
+    def l2_at(q: int) -> ca.SX:
+        """(m, N) squared l_ij: own predicted position first, then the others' curves."""
         own = pos[q, 0:2].T
         d_own = poi - ca.repmat(own, 1, m)
         cols = [ca.sum1(d_own * d_own).T]
         for r in range(no):
             dr = poi - ca.repmat(oth[:, q * no + r], 1, m)
             cols.append(ca.sum1(dr * dr).T)
-        l2 = ca.horzcat(*cols)  # (m, N) squared l_ij
-        lbar2 = cols[0]
-        for c in cols[1:]:
-            lbar2 = ca.fmin(lbar2, c)  # nearest robot, Sec. III-D
-        qq = lbar2 / l_max**2  # r^2 l_bar^2
-        e = ca.exp(-2 * qq)
-        h_r = 2 * k_r * qq * 4 * e / (1 + e) ** 2  # (5), sech^2
-        e_arg = l2 + ca.repmat(lbar2, 1, n_rob) if n_rob > 1 else l2  # (6), footnote 1
-        return e_arg, h_r
+        return ca.horzcat(*cols)  # nearest-robot rule of Sec. III-D inside rk4_heats_casadi
 
-    def rate(xi_: ca.SX, geo: tuple[ca.SX, ca.SX]) -> ca.SX:
-        e_arg, h_r = geo
-        sig = s_min + ca.tanh(k_s * xi_) ** 2 * (s_max - s_min)  # (36)
-        s2 = 2 * sig**2
-        gauss = ca.sum2(ca.exp(-e_arg / ca.repmat(s2, 1, n_rob)))
-        return h_r - (k_d + xi_) / (ca.pi * s2) * gauss  # (4), (6)
-
+    xis = rk4_heats_casadi(xi, l2_at, n_f, dt, [g[i, :].T for i in range(6)])
     heat = ca.SX(0)
-    xis = []
-    geo0 = geometry(0)
-    for k in range(n_f):
-        gm, ge = geometry(2 * k + 1), geometry(2 * k + 2)
-        k1 = rate(xi, geo0)
-        k2 = rate(xi + 0.5 * dt * k1, gm)
-        k3 = rate(xi + 0.5 * dt * k2, gm)
-        k4 = rate(xi + dt * k3, ge)
-        xi = xi + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        heat = heat + ca.sum1(hw * xi**2)  # ||xi_k||_H^2, (7)
-        xis.append(xi)
-        geo0 = ge
+    for xk in xis:
+        heat = heat + ca.sum1(hw * xk**2)  # ||xi_k||_H^2, (7)
 
     j_v = st.k_v * ca.sumsqr(vel_k)  # (15)
     prev = ca.reshape(par("prev"), d, n_f).T

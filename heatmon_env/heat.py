@@ -17,7 +17,8 @@ The model (SPEC "Model"; equation numbers are the paper's):
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +31,7 @@ __all__ = [
     "l_max_for_area",
     "rk4_step",
     "sech2",
+    "rk4_heats_casadi",
 ]
 
 
@@ -174,3 +176,70 @@ def rk4_step(
     k3 = f(xi + 0.5 * dt * k2, 1)
     k4 = f(xi + dt * k3, 2)
     return xi + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4_heats_casadi(xi0: Any, l2_at: Callable[[int], Any], n_steps: int, dt: float,
+                     gains: Sequence[Any]) -> list[Any]:
+    """RK4 of the heats (4)-(6), (36) in CasADi SX, the symbolic twin of :func:`heat_rate`.
+
+    Used by the simulator's compiled period function and by the NMPC's heat prediction.
+
+    Parameters
+    ----------
+    xi0 : casadi.SX, shape (M, 1)
+        Initial heats.
+    l2_at : callable
+        ``l2_at(t)`` gives the squared planar distances ``l_ij^2`` (casadi.SX, shape (M, N))
+        at stage instant ``t`` = 0 .. 2 ``n_steps``: the start, middle and end of each step.
+    n_steps : int
+        RK4 steps.
+    dt : float
+        Step length.
+    gains : sequence of casadi.SX, each (M, 1)
+        ``k_r, k_d, k_sigma, sigma_min, sigma_max, l_max``.
+
+    Returns
+    -------
+    list of casadi.SX
+        The heats after each step.
+    """
+    import casadi as ca
+
+    k_r, k_d, k_s, s_min, s_max, l_max = gains
+    rise = 8 * k_r  # 2 K_r * 4 of (5) with sech^2 q = 4 e / (1 + e)^2, e = exp(-2 q)
+    inv_l2 = 1 / l_max**2  # r^2
+    s_span = s_max - s_min
+
+    def geometry(t: int) -> tuple[Any, Any]:
+        """Minus the exponent numerators (M, N) of (6) and the rise term (M,) of (5)."""
+        l2 = l2_at(t)
+        n = l2.size2()
+        lbar2 = l2[:, 0]
+        for j in range(1, n):
+            lbar2 = ca.fmin(lbar2, l2[:, j])  # nearest robot
+        q = lbar2 * inv_l2  # r^2 l_bar^2
+        e = ca.exp(-2 * q)
+        h_r = rise * q * e / (1 + e) ** 2  # (5)
+        neg = -(l2 + ca.repmat(lbar2, 1, n)) if n > 1 else -l2  # (6), footnote 1
+        return neg, h_r
+
+    def rate(xi: Any, geo: tuple[Any, Any]) -> Any:
+        neg, h_r = geo
+        sig = s_min + ca.tanh(k_s * xi) ** 2 * s_span  # (36)
+        inv = 1 / (2 * sig**2)
+        gauss = ca.sum2(ca.exp(neg * ca.repmat(inv, 1, neg.size2())))
+        return h_r - (k_d + xi) * inv * gauss / ca.pi  # (4), (6)
+
+    xi = xi0
+    out = []
+    geo0 = geometry(0)
+    for k in range(n_steps):
+        geo_mid, geo_end = geometry(2 * k + 1), geometry(2 * k + 2)
+        k1 = rate(xi, geo0)
+        k2 = rate(xi + 0.5 * dt * k1, geo_mid)
+        k3 = rate(xi + 0.5 * dt * k2, geo_mid)
+        k4 = rate(xi + dt * k3, geo_end)
+        xi = xi + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(xi)
+        geo0 = geo_end
+    return out

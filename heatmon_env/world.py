@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import bezier
-from .heat import l_max_for_area
+from .heat import l_max_for_area, rk4_heats_casadi
 from .robots import BufferedFunction, Team
 from .safety import SafetyFilter
 from .scenario import Scenario, resolve_pois
@@ -38,51 +38,22 @@ def _heat_period(xi0: ca.SX, pos_at, poi: ca.SX, g: ca.SX, hw: ca.SX, m: int, n:
                  n_sub: int, dt: float) -> tuple[ca.SX, ca.SX]:
     """RK4 of the heats over one period; ``pos_at(t)`` is the (2, n) planar positions at
     stage instant t (start, middle, end of each physics step: t = 0 .. 2 n_sub)."""
-    k_r, k_d, k_s, s_min, s_max, l_max = (g[i, :].T for i in range(6))
-    # per-period constants, computed once
-    rise = 8 * k_r  # 2 K_r * 4 of (5) with sech^2 q = 4 e / (1 + e)^2, e = exp(-2 q)
-    inv_l2 = 1 / l_max**2  # r^2
-    s_span = s_max - s_min
 
-    def geometry(t: int) -> tuple[ca.SX, ca.SX]:
-        """Minus the exponent numerators (m, n) and the rise term (m,) at instant t."""
+    def l2_at(t: int) -> ca.SX:
         pt = pos_at(t)
         cols = []
         for j in range(n):
             d = poi - ca.repmat(pt[:, j], 1, m)
             cols.append(ca.sum1(d * d).T)
-        l2 = ca.horzcat(*cols)
-        lbar2 = l2[:, 0]
-        for j in range(1, n):
-            lbar2 = ca.fmin(lbar2, l2[:, j])
-        q = lbar2 * inv_l2  # r^2 l_bar^2
-        e = ca.exp(-2 * q)
-        h_r = rise * q * e / (1 + e) ** 2  # (5)
-        neg = -(l2 + ca.repmat(lbar2, 1, n)) if n > 1 else -l2  # (6), footnote 1
-        return neg, h_r
+        return ca.horzcat(*cols)
 
-    def rate(xi: ca.SX, geo: tuple[ca.SX, ca.SX]) -> ca.SX:
-        neg, h_r = geo
-        sig = s_min + ca.tanh(k_s * xi) ** 2 * s_span  # (36)
-        inv = 1 / (2 * sig**2)
-        gauss = ca.sum2(ca.exp(neg * ca.repmat(inv, 1, n)))
-        return h_r - (k_d + xi) * inv * gauss / ca.pi  # (4), (6)
-
-    xi = xi0
+    xis = rk4_heats_casadi(xi0, l2_at, n_sub, dt, [g[i, :].T for i in range(6)])
     cost = 0
     c_prev = ca.sum1(hw * xi0**2)
-    geo0 = geometry(0)
-    for k in range(n_sub):
-        geo_mid, geo_end = geometry(2 * k + 1), geometry(2 * k + 2)
-        k1 = rate(xi, geo0)
-        k2 = rate(xi + 0.5 * dt * k1, geo_mid)
-        k3 = rate(xi + 0.5 * dt * k2, geo_mid)
-        k4 = rate(xi + dt * k3, geo_end)
-        xi = xi + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    for xi in xis:
         c = ca.sum1(hw * xi**2)
-        cost = cost + 0.5 * dt * (c_prev + c)
+        cost = cost + 0.5 * dt * (c_prev + c)  # trapezoid of xi^T H xi
         c_prev = c
-        geo0 = geo_end
     return xi, cost
 
 
