@@ -254,19 +254,14 @@ def load_design(
     CampaignError
         Naming the bad field and its allowed values.
     """
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import ScenarioError, load_scenario, read_yaml_mapping
 
     base: Path | None = None
     source = ""
     if isinstance(config, (str, Path)):
         path = Path(config)
-        if not path.exists():
-            raise CampaignError(f"config: campaign file not found: {path}")
-        data = yaml.safe_load(path.read_text())
+        data = read_yaml_mapping(path, CampaignError)
         base, source = path.parent, str(path)
-        if not isinstance(data, dict):
-            raise CampaignError(f"config: {path} must hold a mapping")
-        data.setdefault("name", path.stem)
     elif isinstance(config, dict):
         data = copy.deepcopy(config)
     else:

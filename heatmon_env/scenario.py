@@ -53,6 +53,7 @@ __all__ = [
     "NoFlyZone",
     "Scenario",
     "load_scenario",
+    "read_yaml_mapping",
     "resolve_pois",
 ]
 
@@ -379,6 +380,23 @@ def _format_error(err: ValidationError) -> str:
     return "invalid scenario:\n  " + "\n  ".join(lines)
 
 
+def read_yaml_mapping(path: "str | Path", error: type[Exception]) -> dict:
+    """The mapping held by a YAML file, ``name`` defaulting to the file's stem.
+
+    Raises ``error`` (naming the ``config`` field) when the file is missing or does not
+    hold a mapping at top level.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise error(f"config: file not found: {path}")
+    with open(path) as fh:
+        data = yaml.safe_load(fh)
+    if not isinstance(data, dict):
+        raise error(f"config: {path} must hold a mapping at top level")
+    data.setdefault("name", path.stem)
+    return data
+
+
 def load_scenario(config: "str | Path | dict | Scenario", **overrides: Any) -> Scenario:
     """Load and validate a scenario.
 
@@ -398,14 +416,7 @@ def load_scenario(config: "str | Path | dict | Scenario", **overrides: Any) -> S
     if isinstance(config, Scenario):
         data = config.model_dump()
     elif isinstance(config, (str, Path)):
-        path = Path(config)
-        if not path.exists():
-            raise ScenarioError(f"config: file not found: {path}")
-        with open(path) as fh:
-            data = yaml.safe_load(fh)
-        if not isinstance(data, dict):
-            raise ScenarioError(f"config: {path} must hold a mapping at top level")
-        data.setdefault("name", path.stem)
+        data = read_yaml_mapping(config, ScenarioError)
     elif isinstance(config, dict):
         data = copy.deepcopy(config)
     else:
