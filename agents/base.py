@@ -119,15 +119,25 @@ class TeamPolicy:
         if len(modes) != 1:
             raise ValueError(f"policies of one team must share an action_mode, got {modes}")
         self.action_mode = modes.pop()
+        self.charging = None  # batteries: the hand-over rule (agents.charging), set by reset
 
     def reset(self, env: HeatMonitoringEnv, seed: int | None = None) -> None:
         """Reset every agent's policy; agent ``j`` of the env gets ``seed + j``."""
+        from .charging import charging_rule
+
         agents = list(env.unwrapped.possible_agents)
         for a, p in self.policies.items():
             p.reset(env, a, seed=None if seed is None else seed + agents.index(a))
+        self.charging = charging_rule(env)
 
     def act(self, observations: dict, infos: dict) -> dict[str, np.ndarray]:
-        return {a: self.policies[a].act(observations[a], infos[a]) for a in observations}
+        """Each agent's action: its policy's, or the charging rule's while it is home-bound."""
+        rule = self.charging
+        out = {}
+        for a, obs in observations.items():
+            act = rule.action(a, infos[a]) if rule is not None else None
+            out[a] = self.policies[a].act(obs, infos[a]) if act is None else act
+        return out
 
     def stats(self) -> dict[str, SolverStats]:
         return {a: p.stats() for a, p in self.policies.items()}

@@ -46,6 +46,14 @@ def _save(fig, path: str | Path) -> Path:
     return path
 
 
+def _present(xy: np.ndarray) -> np.ndarray:
+    """Planar positions with those of a robot that left the team (parked far outside the
+    area, :data:`heatmon_env.energy.ABSENT_POSITION`) as NaN, so no line runs there."""
+    from heatmon_env.energy import ABSENT_POSITION
+
+    return np.where((xy == ABSENT_POSITION[:2]).all(axis=-1, keepdims=True), np.nan, xy)
+
+
 def _scenario(traj: Trajectory) -> dict:
     return traj.scenario_config or {}
 
@@ -68,10 +76,11 @@ def _draw_paths(ax, traj: Trajectory, title: str | None = None) -> None:
         ax.plot(x, y, "k+", ms=5)
         ax.annotate(str(i + 1), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
     for j, name in enumerate(traj.agents):
-        xy = traj.p[:, j, :2]
+        xy = _present(traj.p[:, j, :2])
         ax.plot(xy[:, 0], xy[:, 1], "-", lw=0.8, color=f"C{j}", label=name)
         ax.plot(xy[0, 0], xy[0, 1], "x", color=f"C{j}", ms=9, mew=2)  # start: cross
-        ax.plot(xy[-1, 0], xy[-1, 1], "o", color=f"C{j}", ms=7, mec="k")  # end: dot
+        last = xy[np.flatnonzero(np.isfinite(xy[:, 0]))[-1]]
+        ax.plot(last[0], last[1], "o", color=f"C{j}", ms=7, mec="k")  # end: dot
     if area:
         ax.set_xlim(0, area["lx"])
         ax.set_ylim(0, area["ly"])

@@ -16,10 +16,12 @@ from pettingzoo.utils import parallel_to_aec
 from . import bezier
 from .actions import INVALID_ACTION_MODES, action_shapes, check_action, expected_action
 from .comms import Comms
+from .energy_env import EnergyView
+from .env_options import merge_overrides
 from .heat import heat_bounds, sigma
 from .info import AgentInfo, SafetyInfo, safety_info
 from .render import RENDER_MODES, RenderState
-from .scenario import Scenario, ScenarioError, load_scenario
+from .scenario import Scenario, load_scenario
 from .world import World
 
 __all__ = ["HeatMonitoringEnv", "env", "parallel_env"]
@@ -27,7 +29,6 @@ __all__ = ["HeatMonitoringEnv", "env", "parallel_env"]
 F = NDArray[np.float64]
 Config = str | Path | Mapping[str, Any] | Scenario
 _V_OBS = 5.0  # bound of observed velocities [m/s]; the plants stay well inside it
-_OPTIONS = ("render_mode", "action_mode", "invalid_action", "overrides")  # the env's own
 
 
 class HeatMonitoringEnv(ParallelEnv):
@@ -110,7 +111,7 @@ class HeatMonitoringEnv(ParallelEnv):
         overrides: Mapping[str, Any] | None = None,
         **field_overrides: Any,
     ) -> None:
-        self.scenario = load_scenario(config, **_merge_overrides(overrides, field_overrides))
+        self.scenario = load_scenario(config, **merge_overrides(overrides, field_overrides))
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(
                 f"render_mode: must be None, 'rgb_array' or 'human', got {render_mode!r}")
@@ -150,6 +151,9 @@ class HeatMonitoringEnv(ParallelEnv):
         oth = np.full(15 * (n - 1), span)
         self._obs_lo = np.r_[own_lo, poi_lo, -oth].astype(np.float32)
         self._obs_hi = np.r_[own_hi, poi_hi, oth].astype(np.float32)
+        self._energy = EnergyView(self, self._others_idx) if self.world.battery else None
+        if self._energy:  # batteries: energy fraction and presence bits (energy_env.py)
+            self._obs_lo, self._obs_hi = self._energy.bounds(self._obs_lo, self._obs_hi)
         self._obs_spaces = {
             ag: spaces.Box(self._obs_lo, self._obs_hi, dtype=np.float32)
             for ag in self.possible_agents
@@ -315,6 +319,8 @@ class HeatMonitoringEnv(ParallelEnv):
         rewards = {ag: float(reward) for ag in agents}
         terms = {ag: False for ag in agents}
         truncs = {ag: bool(truncated) for ag in agents}
+        if self._energy:  # robots that ran out: terminated, then gone
+            self._energy.finish(terms)
         if truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -333,6 +339,8 @@ class HeatMonitoringEnv(ParallelEnv):
         src = np.concatenate([p.ravel(), v.ravel(), np.cos(th), np.sin(th), [tfrac],
                               w.poi_xy.ravel(), w.xi, cp.ravel(), [0.0]])
         all_obs = self._comms.gather(src, self._obs_plus, self._obs_minus).astype(np.float32)
+        if self._energy:
+            all_obs = self._energy.observe(all_obs)
         np.minimum(np.maximum(all_obs, self._obs_lo, out=all_obs), self._obs_hi, out=all_obs)
         obs, infos = {}, {}
         safety = self._safety_info()
@@ -360,6 +368,8 @@ class HeatMonitoringEnv(ParallelEnv):
                 "safety": safety,
             }
         self._comms.update_infos(infos, self._index)
+        if self._energy:
+            self._energy.update_infos(infos, self._index)
         return obs, infos
 
     def _safety_info(self) -> SafetyInfo:
@@ -407,22 +417,6 @@ class HeatMonitoringEnv(ParallelEnv):
 
             close_figure(self._fig)
             self._fig = None
-
-
-def _merge_overrides(overrides: Mapping[str, Any] | None,
-                     field_overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """The scenario overrides of both forms; a keyword that names no scenario field is
-    refused here, where the env's options are known."""
-    fields = Scenario.model_fields
-    for key in field_overrides:
-        if key.split(".")[0] not in fields:
-            raise ScenarioError(
-                f"{key}: neither an env option ({', '.join(_OPTIONS)}) nor a scenario field"
-                f" ({', '.join(fields)})")
-    both = sorted(set(overrides or {}) & set(field_overrides))
-    if both:
-        raise ScenarioError(f"{both[0]}: given both in overrides and as a keyword")
-    return {**(overrides or {}), **field_overrides}
 
 
 def parallel_env(config: Config, *, render_mode: str | None = None, action_mode: str = "bezier",

@@ -65,6 +65,7 @@ from .config_files import (
 )
 from .scenario_checks import check_heat, check_pois, check_robots, check_times, format_error
 from .scenario_comms import Communication, CommunicationField
+from .scenario_energy import Energy, check_energy
 from .scenario_parts import (
     Area,
     HeatGains,
@@ -215,6 +216,7 @@ class Scenario(_Strict):
     no_fly_zones: list[NoFlyZone] = Field(default_factory=list)
     communication: CommunicationField = Field(  # scenario_comms; dumped only when not default
         default_factory=Communication, exclude_if=lambda c: c == Communication())
+    energy: Energy | None = Field(default=None, exclude_if=lambda e: e is None)  # batteries
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
@@ -231,6 +233,7 @@ class Scenario(_Strict):
                 raise ValueError(
                     f"robots.{j}.nmpc.dt: must be <= horizon {self.horizon}, got {dt}"
                 )
+        check_energy(self.energy, self.area, self.robots)  # scenario_energy
         return self
 
     # ------------------------------------------------------------------ helpers

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import bezier
+from .energy import Battery
 from .heat import l_max_for_area, rk4_heats_casadi
 from .robots import BufferedFunction, Team, double_integrator, saturate, uav_tracking_law
 from .safety import SafetyFilter
@@ -253,6 +254,11 @@ class World:
         # only UAVs: the whole period is one fused function (safety layer included; a
         # period in which some QP needs OSQP is repeated step by step), built on first use
         self._fused = self.team.ugv.size == 0
+        #: batteries (``energy:`` section, :mod:`heatmon_env.energy`): periods step by step
+        self.battery = Battery(scenario, self.team) if scenario.energy is not None else None
+        if self.battery is not None:
+            self._fused = False
+            self.safety.attach_battery(self.battery.E, self.battery.present)
         self._period_fn: BufferedFunction | None = None
         self._tail = np.zeros(9 * self.m)
         self._b0, self._b1, self._b2 = reference_weights(self.n_sub, self.dt, self.horizon)
@@ -283,6 +289,10 @@ class World:
         self.safety.reset()
         st = self.safety.stats  # the start state is measured too
         start = self.monitor.measure(self.team.p)
+        if self.battery is not None:
+            self.battery.reset()
+            start["energy"] = self.battery.margin()
+            st.battery = self.battery.summary()
         st.violations = {kd: int(np.count_nonzero(self.monitor.violated(kd, d)))
                          for kd, d in start.items()}
         st.min_distance = {kd: float(d.min()) for kd, d in start.items()}
@@ -331,12 +341,17 @@ class World:
         cp = np.array(control_points, dtype=float)  # a copy: the caller keeps its array
         if cp.shape != (self.n, 4, 3):
             raise ValueError(f"control_points: expected shape {(self.n, 4, 3)}, got {cp.shape}")
+        if self.battery is not None:  # an absent robot issues nothing
+            self.battery.hold_absent(cp, new_period=True)
         self.control_points = cp
         res = self._step_fused(cp) if self._fused else None
         if res is None:
             res = self._step_loop(cp)
         st = self.safety.stats
-        for kd in self.monitor.kinds:
+        if self.battery is not None:
+            self.battery.hold_absent(cp)
+            st.battery = self.battery.summary()
+        for kd in res.violations:
             st.violations[kd] += res.violations[kd]
             st.min_distance[kd] = min(st.min_distance[kd], res.min_distance[kd])
         self.t = (self.steps + 1) * self.scenario.control_dt
@@ -396,16 +411,22 @@ class World:
         ends = self._ends
         if self.use_safety:
             before = safety.stats.per_robot_interventions.copy()
+        ep = self.battery.period(self.n_sub, self.t, self.dt) if self.battery else None
         for k in range(self.n_sub):
             u = team.track(p_ref[k], v_ref[k], a_ref[k])
+            if ep:
+                ep.before(u)
             if self.use_safety:
                 u, h = safety.filter_rows(u)
                 h_min = h.copy() if h_min is None else np.minimum(h_min, h, out=h_min)
-            mid = team.integrate(u, self.dt)
+            mid = team.integrate(ep.inputs(u) if ep else u, self.dt)
+            if ep:  # drain / charge, measure, then remove the depleted
+                ep.after(k, u, mid)
             pos[2 * k + 1] = mid[:, :2]
             pos[2 * k + 2] = team.p[:, :2]
             ends[k] = team.p
-        for kd, d in monitor.measure(ends).items():  # the true states, every physics step
+        measured = monitor.measure(ends)  # the true states, every physics step
+        for kd, d in (ep.measured(measured, monitor) if ep else measured).items():
             d_min[kd] = float(d.min())
             n_viol[kd] = int(np.count_nonzero(monitor.violated(kd, d)))
         if self.use_safety:

@@ -69,6 +69,10 @@ class SafetyStats:
     per_robot_interventions: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, int))
     violations: dict[str, int] = field(default_factory=dict)
     min_distance: dict[str, float] = field(default_factory=dict)
+    #: with energy rows: robot-steps whose input the QP changed with the energy row binding
+    energy_interventions: int | None = None
+    #: with batteries: :meth:`heatmon_env.energy.Battery.summary`, kept by the world
+    battery: dict | None = None
 
     def as_dict(self) -> dict:
         return {
@@ -79,6 +83,9 @@ class SafetyStats:
             "coupled_solves": self.coupled_solves,
             "violations": dict(self.violations),
             "min_distance": dict(self.min_distance),
+            **({} if self.energy_interventions is None
+               else {"energy_interventions": self.energy_interventions}),
+            **({} if self.battery is None else {"battery": dict(self.battery)}),
         }
 
 
@@ -99,8 +106,13 @@ class SafetyFilter:
         self.robots = self.table.robots
         self.n_var = self.table.n_var
         self.n_cbf = self.table.n_cbf
-        self.stats = SafetyStats(per_robot_interventions=np.zeros(team.n, int))
         self._key_rows = self.table.layout()
+        self._en_rows = self._key_rows["energy"][0] if "energy" in self._key_rows else None
+        #: (N,) energy of every robot and whether it is in the team, shared with the world's
+        #: battery (:meth:`attach_battery`); None without batteries
+        self.energy: F | None = None
+        self.present: NDArray[np.bool_] | None = None
+        self.reset()
         # x = u[robot, comp]: the QP's variables in the team's (N, 3) input array (a
         # UGV's in its body frame)
         self._flat_robot, self._flat_comp = self.table.flat_index()
@@ -121,7 +133,12 @@ class SafetyFilter:
 
     def reset(self) -> None:
         """Zero the counters."""
-        self.stats = SafetyStats(per_robot_interventions=np.zeros(self.team.n, int))
+        self.stats = SafetyStats(per_robot_interventions=np.zeros(self.team.n, int),
+                                 energy_interventions=None if self._en_rows is None else 0)
+
+    def attach_battery(self, energy: F, present: NDArray[np.bool_]) -> None:
+        """Read the energy rows' ``E`` from ``energy`` and leave absent robots out."""
+        self.energy, self.present = energy, present
 
     def layout(self) -> dict[str, dict[str, F]]:
         """Which robot and which other robot / axis / zone each barrier row refers to, per
@@ -135,10 +152,10 @@ class SafetyFilter:
 
     # ------------------------------------------------------------------ expressions
     def _expressions(self, P: list, V: list, TH: list | None,
-                     x_nom: ca.SX) -> tuple[ca.SX, ...]:
+                     x_nom: ca.SX, E: list | None = None) -> tuple[ca.SX, ...]:
         """Rows, barrier values, clipped nominal, its largest row violation per enabled
         robot, and the per-robot solutions."""
-        A, b, h = self.table.expressions(P, V, TH)
+        A, b, h = self.table.expressions(P, V, TH, E)
         box = ca.DM(self.table.box)
         x_box = ca.fmin(ca.fmax(x_nom, -box), box)
         r = ca.mtimes(A, x_box) - b
@@ -159,12 +176,14 @@ class SafetyFilter:
         solution ``(found, x)``, needed only when that robot's clipped nominal violates a
         row (the QP separates per robot).
         """
-        n = self.team.n
-        z = ca.SX.sym("z", 7 * n + self.n_var)
+        n, nv = self.team.n, self.n_var
+        n_e = n if self._en_rows is not None else 0  # energies, after x_nom
+        z = ca.SX.sym("z", 7 * n + nv + n_e)
         P = [z[3 * j:3 * j + 3] for j in range(n)]
         V = [z[3 * n + 3 * j:3 * n + 3 * j + 3] for j in range(n)]
         TH = [z[6 * n + j] for j in range(n)]
-        A, b, h, x_box, viol, loc = self._expressions(P, V, TH, z[7 * n:])
+        E = [z[7 * n + nv + j] for j in range(n_e)] or None
+        A, b, h, x_box, viol, loc = self._expressions(P, V, TH, z[7 * n:7 * n + nv], E)
         rows = ca.vertcat(ca.vec(ca.densify(A)), b, h, x_box, viol)
         self._rows_buffered = BufferedFunction(ca.Function("cbf_rows", [z], [rows]))
         self._local_buffered = [BufferedFunction(ca.Function(f"cbf_local_{e}", [z],
@@ -268,7 +287,9 @@ class SafetyFilter:
         z[3 * n:6 * n] = team.v.ravel()
         z[6 * n:7 * n] = team.theta
         x_nom = self.nominal_variables(u_nom)
-        z[7 * n:] = x_nom
+        z[7 * n:7 * n + nv] = x_nom
+        if self._en_rows is not None:
+            z[7 * n + nv:] = self.energy
         f()
         out = f.res[0]
         h = out[nc * nv + nc:nc * nv + 2 * nc].copy()
@@ -278,12 +299,16 @@ class SafetyFilter:
         o_box = nc * nv + 2 * nc
         x_box = out[o_box:o_box + nv]
         need = out[o_box + nv:] > 1e-9  # per enabled robot: its clipped nominal violates a row
+        if self.present is not None:  # an absent robot is parked: no rows, no input
+            need &= self.present[self.robots]
         if not need.any():
             self._set_inputs(u, x_box)
             return u, h
         self.stats.solves += 1
         self.A_cbf[:] = out[:nc * nv].reshape(nv, nc).T
         self.b_cbf[:] = out[nc * nv:nc * nv + nc]
+        if self.present is not None and not self.present.all():
+            self.b_cbf[~self.present[self._row_robot]] = np.inf
         x, found = self._solve_exact_parts(x_box, need)
         failed: list[int] = []
         if not found.all():
@@ -300,9 +325,20 @@ class SafetyFilter:
             u[failed] = team.brake()[failed]
             changed |= set(failed)
         changed_idx = np.array(sorted(changed), int)
+        if self._en_rows is not None:
+            self._count_energy(x, changed_idx)
         self.stats.interventions += changed_idx.size
         self.stats.per_robot_interventions[changed_idx] += 1
         return u, h
+
+    def _count_energy(self, x: F, changed: NDArray[np.int64]) -> None:
+        """Count the changed robots whose energy row binds at the solution."""
+        rows = self._en_rows[np.isin(self._row_robot[self._en_rows], changed)]
+        if rows.size:
+            lhs = self.A_cbf[rows] @ x
+            b = self.b_cbf[rows]
+            self.stats.energy_interventions += int(np.count_nonzero(
+                lhs >= b - 1e-6 * (1.0 + np.abs(b))))
 
     def _solve_exact_parts(self, x: F, need: NDArray[np.bool_]) -> tuple[F, NDArray[np.bool_]]:
         """The exact solutions of the robots that ``need`` one at the last state (the

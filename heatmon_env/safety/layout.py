@@ -15,8 +15,9 @@ __all__ = ["KEYS", "TableLayout"]
 
 F = NDArray[np.float64]
 Idx = NDArray[np.int64]
-#: barrier key -> row kinds: collisions, boundaries (lower, upper), no-fly zones
-KEYS = {"collision": ("col",), "boundary": ("lo", "hi"), "no_fly": ("nfz",)}
+#: barrier key -> row kinds: collisions, boundaries (lower, upper), no-fly zones, energy
+KEYS = {"collision": ("col",), "boundary": ("lo", "hi"), "no_fly": ("nfz",),
+        "energy": ("en",)}
 
 
 class TableLayout:

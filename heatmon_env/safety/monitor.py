@@ -57,7 +57,8 @@ class Monitor:
         # per robot, the walls that bound it: UAV all 3 axes, UGV x and y
         self._axes = np.where(self.is_uav[:, None], True, np.array([True, True, False]))
         # violation thresholds: d < D for pairs, clearance < 0 otherwise
-        self.limits = {"collision": self.d_safe, "boundary": 0.0, "no_fly": 0.0}
+        self.limits = {"collision": self.d_safe, "boundary": 0.0, "no_fly": 0.0,
+                       "energy": 0.0}  # energy: E - reserve outside the stations (energy.py)
 
     @property
     def kinds(self) -> tuple[str, ...]:

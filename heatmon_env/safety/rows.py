@@ -28,6 +28,8 @@ Barriers (``SafetyConfig`` chooses; ``docs/model.md`` has the guarantees):
   ``hocbf`` (:func:`no_fly_row`, ``h = ||Pi p - o||^2 - d^2``) or ``braking``
   (:func:`braking_row` against the zone's centre with ``D = d``).
 * a UGV's point P is a single integrator: first-order rows ``h_dot >= -gamma_1 h``.
+* energy (``energy:`` section with ``cbf: true``, UAVs): the braking-distance barrier of
+  the energy gap to the nearest station (:mod:`.energy_row`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from numpy.typing import NDArray
 
 from ..robots import Team
 from ..scenario import Scenario
+from .energy_row import EnergyRowParams, energy_row
 from .layout import KEYS, TableLayout
 
 __all__ = ["KEYS", "BarrierRows", "Row", "boundary_row", "braking_row", "braking_wall_row",
@@ -247,6 +250,7 @@ class BarrierRows(TableLayout):
     braking_zones: NDArray[np.bool_]  #: (N,) no_fly_model braking
     cubic: NDArray[np.bool_]  #: (N,) class_k cubic
     gamma_b: F  #: (N,) gamma_braking
+    energy: EnergyRowParams | None = None  #: the energy row's parameters (``en`` rows)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, team: Team) -> BarrierRows:
@@ -259,6 +263,7 @@ class BarrierRows(TableLayout):
         var0 = np.zeros(n, int)
         var0[robots] = np.concatenate([[0], np.cumsum(dims[robots])])[:-1]
         rows: list[Row] = []
+        energy = EnergyRowParams.from_scenario(scenario)
         for j in robots:
             s = cfg[j]
             if s.collision:
@@ -268,6 +273,8 @@ class BarrierRows(TableLayout):
                 rows += [("lo", j, k) for k in axes] + [("hi", j, k) for k in axes]
             if s.no_fly:
                 rows += [("nfz", j, z) for z in range(len(scenario.no_fly_zones))]
+            if energy is not None and team.is_uav[j]:
+                rows.append(("en", j, 0))
         bounds = team.input_bounds()
         box = np.concatenate([bounds[j, :dims[j]] for j in robots] + [np.zeros(0)])
         a = scenario.area
@@ -291,13 +298,18 @@ class BarrierRows(TableLayout):
             braking_walls=per_robot(lambda s: s.boundary_model == "braking").astype(bool),
             braking_zones=per_robot(lambda s: s.no_fly_model == "braking").astype(bool),
             cubic=per_robot(lambda s: s.class_k == "cubic").astype(bool),
-            gamma_b=per_robot(lambda s: s.gamma_braking))
+            gamma_b=per_robot(lambda s: s.gamma_braking), energy=energy)
 
-    def _row(self, kd: str, j: int, k: int, P: list, V: list) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def _row(self, kd: str, j: int, k: int, P: list, V: list,
+             E: list | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
         """Row ``(a, b, h)`` of robot j, ``a`` in the world frame (UAV 3, UGV 2 entries)."""
         uav = bool(self.is_uav[j])
         g1, g2, cubic = float(self.g1[j]), float(self.g2[j]), bool(self.cubic[j])
         gb, D = float(self.gamma_b[j]), self.d_safe
+        if kd == "en":
+            g = float(self.energy.gamma)
+            return energy_row(P[j], V[j], E[j], self.energy, float(self.alpha[j]),
+                              lambda h: class_k(h, g, cubic))
         if kd in ("lo", "hi"):
             upper, mg = kd == "hi", float(self.margins[j])
             bound = (float(self.hi[k]) - mg) if upper else mg
@@ -337,8 +349,8 @@ class BarrierRows(TableLayout):
             return a, b, h
         return point_collision_row(P[j] - P[k], w_hat, 0.5 if coop else 1.0, D, g1)
 
-    def expressions(self, P: list[ca.SX], V: list[ca.SX],
-                    TH: list[ca.SX] | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def expressions(self, P: list[ca.SX], V: list[ca.SX], TH: list[ca.SX] | None = None,
+                    E: list[ca.SX] | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
         """All rows ``A x <= b`` and barrier values ``h`` as expressions of the state.
 
         Parameters
@@ -347,6 +359,8 @@ class BarrierRows(TableLayout):
             Each robot's position and velocity (3,).
         TH : list of casadi.SX, optional
             Each robot's heading (needed when some UGV has a safety layer).
+        E : list of casadi.SX, optional
+            Each robot's energy (needed with energy rows).
 
         Returns
         -------
@@ -359,7 +373,7 @@ class BarrierRows(TableLayout):
         b = ca.SX.zeros(nc)
         h = ca.SX.zeros(nc)
         for i, (kd, j, k) in enumerate(self.rows):
-            a, b[i], h[i] = self._row(kd, j, k, P, V)
+            a, b[i], h[i] = self._row(kd, j, k, P, V, E)
             if not self.is_uav[j]:  # world -> body frame: a^T R(theta) x
                 c, s = ca.cos(TH[j]), ca.sin(TH[j])
                 a = ca.vertcat(c * a[0] + s * a[1], -s * a[0] + c * a[1])

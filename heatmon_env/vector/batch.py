@@ -61,6 +61,9 @@ class BatchWorld:
     def __init__(self, scenario: Scenario, n_copies: int) -> None:
         if n_copies < 1:
             raise ValueError(f"n_copies: must be >= 1, got {n_copies}")
+        if scenario.energy is not None:
+            raise ValueError("energy: the batched env does not model batteries; use the"
+                             " PettingZoo env (heatmon_env.parallel_env) for this scenario")
         self.scenario = scenario
         self.B = int(n_copies)
         self.scalar = World(scenario)  # the scalar path, loaded with one copy at a time
