@@ -122,10 +122,11 @@ class Battery:
         if team.uav.size:
             g = team.uav
             ug = saturate(u[g], team.limits.a_max[g, None])  # (25)
-            spend[g] = uav_drain(v0[g], ug, dt, e.uav.p_hover, e.uav.c_v)
+            spend[g] = uav_drain(v0[g], ug, dt, e.uav_power.p_hover, e.uav_power.c_v)
         if team.ugv.size:
             g = team.ugv
-            spend[g] = ugv_drain(np.linalg.norm(team.v[g], axis=1), dt, e.ugv.p_idle, e.ugv.c_v)
+            spend[g] = ugv_drain(np.linalg.norm(team.v[g], axis=1), dt, e.ugv_power.p_idle,
+                                 e.ugv_power.c_v)
         self.charges[at & ~self.charging] += 1
         self.charging[:] = at
         new = np.where(at, charge(self.E, dt, e.charge_rate, self.capacity), self.E - spend)

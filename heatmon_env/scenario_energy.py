@@ -20,8 +20,8 @@ flight home at ``return_speed`` ``v_r``. Layout::
       capacity: 60.0          # full battery [J]
       initial: 60.0           # start level, scalar or one per robot, 0 < initial <= capacity
       reserve: 3.0            # kept on arrival at a station [J]
-      uav: {p_hover: 1.0, c_v: 0.5}
-      ugv: {p_idle: 0.2, c_v: 0.5}
+      uav_power: {p_hover: 1.0, c_v: 0.5}
+      ugv_power: {p_idle: 0.2, c_v: 0.5}
       charge_rate: 6.0        # [J/s]
       charge_speed: 0.15      # [m/s]
       return_speed: 0.5       # v_r [m/s]
@@ -103,8 +103,8 @@ class Energy(_Strict):
     capacity: Positive = 60.0
     initial: PositiveOrList = 60.0
     reserve: NonNegative = 3.0
-    uav: UAVDrain = UAVDrain()
-    ugv: UGVDrain = UGVDrain()
+    uav_power: UAVDrain = UAVDrain()
+    ugv_power: UGVDrain = UGVDrain()
     charge_rate: Positive = 6.0
     charge_speed: Positive = 0.15
     return_speed: Positive = 0.5
@@ -116,7 +116,7 @@ class Energy(_Strict):
 
 def energy_per_metre(e: Energy) -> float:
     """``e_per_m = (p_hover + c_v v_r^2) / v_r``: a UAV's energy per metre at ``v_r``."""
-    d = e.uav
+    d = e.uav_power
     return (d.p_hover + d.c_v * e.return_speed**2) / e.return_speed
 
 

@@ -20,7 +20,7 @@ energy:
   capacity: 60.0
   initial: [60.0, 45.0, 30.0]
   reserve: 3.0
-  uav: {p_hover: 1.0, c_v: 0.5}
+  uav_power: {p_hover: 1.0, c_v: 0.5}
   charge_rate: 6.0
   charge_speed: 0.15
   return_speed: 0.5

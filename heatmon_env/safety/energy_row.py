@@ -67,7 +67,8 @@ class EnergyRowParams:
             return None
         return cls(np.array([s.position for s in e.stations], float).reshape(-1, 2),
                    np.array([s.radius for s in e.stations], float), energy_per_metre(e),
-                   float(e.uav.p_hover), float(e.uav.c_v), float(e.reserve), float(e.gamma))
+                   float(e.uav_power.p_hover), float(e.uav_power.c_v), float(e.reserve),
+                   float(e.gamma))
 
 
 def _station_row(p: ca.SX, v: ca.SX, E: ca.SX, s: F, radius: float, pr: EnergyRowParams,
