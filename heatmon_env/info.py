@@ -10,10 +10,12 @@ estimate and ``others`` what the network delivered (:mod:`heatmon_env.comms`);
 
 from __future__ import annotations
 
-from typing import Any, TypedDict
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .energy_env import BatteryInfo
 
 __all__ = ["AgentInfo", "OtherAgentInfo", "SafetyInfo", "safety_info"]
 
@@ -38,7 +40,8 @@ class SafetyInfo(TypedDict):
     reported (:mod:`heatmon_env.safety.monitor`). Their keys are the kinds the scenario
     has: ``collision`` (N >= 2; every robot pair, 3-D distance of the tracked points),
     ``boundary`` (every robot against the area's faces), ``no_fly`` (with zones; every
-    robot against every zone's edge, planar).
+    robot against every zone's edge, planar), ``energy`` (with batteries: every present
+    robot's ``E - reserve`` outside every station [J], violated when negative).
     """
 
     cbf_min: dict[str, F]  #: barrier kind -> (rows,) minimum barrier value of each row
@@ -95,3 +98,4 @@ class AgentInfo(TypedDict):
     others: dict[str, OtherAgentInfo]  #: every other agent, scenario order
     cost: float  #: unscaled integral of xi^T H xi over the last period
     safety: SafetyInfo
+    battery: NotRequired[BatteryInfo]  #: with an ``energy:`` section (:mod:`.energy_env`)

@@ -57,7 +57,8 @@ class HeatMonitoringEnv(ParallelEnv):
     the infos of every ``step``). An action for an unknown agent is always refused.
 
     ## Observation space
-    ``Box(9 + 3 M + 15 (N - 1),)`` float32, every entry bounded. For agent j, in order:
+    ``Box(9 + 3 M + 15 (N - 1),)`` float32 (``+ N`` with batteries: energy fraction and
+    presence bits, :mod:`heatmon_env.energy_env`), every entry bounded. For agent j, in order:
 
     * own state: ``p`` (3), ``v`` (3), ``cos theta``, ``sin theta``, ``t / T`` (9);
     * per POI i: ``mu_i - Pi p`` (2), ``xi_i`` (1) (the agent's estimate under consensus);
@@ -77,8 +78,9 @@ class HeatMonitoringEnv(ParallelEnv):
     the barrier minima over the period, QP interventions and failures.
 
     ## Episode end
-    No termination. Truncation after ``duration / control_dt`` steps; agents are
-    removed in the step they finish.
+    Truncation after ``duration / control_dt`` steps; agents are removed in the step they
+    finish. With batteries (``energy:``, :mod:`heatmon_env.energy_env`) a robot that runs
+    out is terminated in that step and leaves ``agents``; otherwise no termination.
 
     ## Arguments
     config : str, Path, mapping or Scenario

@@ -261,3 +261,17 @@ def test_the_energy_rows_h_dot_is_the_derivative_of_h():
             checked += 1
             assert fd == pytest.approx(b - kappa - a @ u, rel=1e-4, abs=1e-4)
     assert checked > 50
+
+
+def test_the_pettingzoo_api_holds_through_a_death():
+    from pettingzoo.test import parallel_api_test
+
+    env = heatmon_env.parallel_env(CONFIG, duration=1.0,
+                                   **{"energy.cbf": False, "energy.initial": [60.0, 60.0, 0.2]})
+    parallel_api_test(env, num_cycles=25)
+    env.reset(seed=0)
+    lengths = []
+    while env.agents:
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+        lengths.append(len(env.agents))
+    assert 2 in lengths  # uav_2 ran out, the two others went on
