@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator
 
 from .scenario_parts import NonNegative, Positive, PositiveOrList, Vec, _Strict
 
@@ -82,15 +82,6 @@ class Handover(_Strict):
     enabled: bool = True
     low: NonNegative = 0.35
     full: Positive = 0.95
-
-    @model_validator(mode="after")
-    def _order(self) -> Handover:
-        if not self.full <= 1.0:
-            raise ValueError(f"energy.handover.full: must be in (0, 1] (got {self.full})")
-        if not self.low < self.full:
-            raise ValueError(
-                f"energy.handover.low: must be < full {self.full} (got {self.low})")
-        return self
 
 
 class Energy(_Strict):
@@ -143,6 +134,11 @@ def check_energy(e: Energy | None, area, robots) -> None:
     for v in init:
         if v > e.capacity:
             raise ValueError(f"energy.initial: must be in (0, capacity {e.capacity}] (got {v})")
+    h = e.handover
+    if not h.full <= 1.0:
+        raise ValueError(f"energy.handover.full: must be in (0, 1] (got {h.full})")
+    if not h.low < h.full:
+        raise ValueError(f"energy.handover.low: must be in [0, full {h.full}) (got {h.low})")
     if not e.reserve < e.capacity:
         raise ValueError(f"energy.reserve: must be in [0, capacity {e.capacity}) (got {e.reserve})")
     if e.cbf:

@@ -157,6 +157,8 @@ def test_a_robot_that_runs_out_leaves_the_team_and_the_others_go_on(policy):
      "energy.stations.0.position: must lie inside the area [0, 2.5] x [0, 4.5]"),
     ("stations", [], "energy.stations: "),
     ("reserve", 0.5, "energy.reserve: must be > 0.6953"),
+    ("handover", {"low": 0.9, "full": 0.8}, "energy.handover.low: must be in [0, full 0.8)"),
+    ("return_speed", 0.9, "energy.return_speed: must be <= robots.0.v_xy_max 0.7 (got 0.9)"),
 ])
 def test_bad_energy_config_is_refused_in_one_line(field, value, message):
     sc = _one_robot(**{field: value})
@@ -275,3 +277,8 @@ def test_the_pettingzoo_api_holds_through_a_death():
         env.step({a: env.action_space(a).sample() for a in env.agents})
         lengths.append(len(env.agents))
     assert 2 in lengths  # uav_2 ran out, the two others went on
+
+
+def test_batteries_need_the_ground_station_in_one_line():
+    with pytest.raises(ValueError, match=r"^energy: batteries need the ground-station heat map"):
+        heatmon_env.parallel_env(CONFIG, **{"communication.heat_map": "consensus"})

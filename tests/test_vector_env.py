@@ -14,7 +14,8 @@ from heatmon_env.scenario import ScenarioError, list_configs, load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
 from heatmon_env.vector.barriers import BatchBarriers
 
-REFUSED = {"three_uav_consensus"}  # communication other than the ideal ground station
+REFUSED = {"three_uav_consensus",  # communication other than the ideal ground station
+           "three_uav_battery"}  # batteries (docs/extensions.md)
 
 
 def _with_safety(name: str) -> bool:
