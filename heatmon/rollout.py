@@ -143,7 +143,7 @@ def simulate(
         overrides["duration"] = float(duration)
     sc = load_scenario(config, **overrides)
     team, spec = _resolve_team(policy, list(sc.agent_names), policy_kwargs)
-    env = parallel_env(sc, action_mode=team.action_mode)
+    env = parallel_env(sc, action_mode=team.action_mode, info_mode="structured")
     t0 = time.perf_counter()
     obs, infos = env.reset(seed=seed)
     team.reset(env, seed=seed)

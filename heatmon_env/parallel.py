@@ -16,10 +16,12 @@ from pettingzoo.utils import parallel_to_aec
 from . import bezier
 from .actions import INVALID_ACTION_MODES, action_shapes, check_action, expected_action
 from .comms import Comms
+from .env_options import check_info_mode, merge_overrides
 from .heat import heat_bounds, sigma
 from .info import AgentInfo, SafetyInfo, safety_info
+from .info_arrays import ArrayInfos
 from .render import RENDER_MODES, RenderState
-from .scenario import Scenario, ScenarioError, load_scenario
+from .scenario import Scenario, load_scenario
 from .world import World
 
 __all__ = ["HeatMonitoringEnv", "env", "parallel_env"]
@@ -27,7 +29,6 @@ __all__ = ["HeatMonitoringEnv", "env", "parallel_env"]
 F = NDArray[np.float64]
 Config = str | Path | Mapping[str, Any] | Scenario
 _V_OBS = 5.0  # bound of observed velocities [m/s]; the plants stay well inside it
-_OPTIONS = ("render_mode", "action_mode", "invalid_action", "overrides")  # the env's own
 
 
 class HeatMonitoringEnv(ParallelEnv):
@@ -63,10 +64,12 @@ class HeatMonitoringEnv(ParallelEnv):
     * per other agent r (scenario order): ``p_r - p`` (3) and its last received control
       points relative to ``p`` (12) (``communication:``, :mod:`heatmon_env.comms`).
 
-    The same information is given structured in ``infos[agent]``, an
-    :class:`heatmon_env.info.AgentInfo` (keys ``t``, ``position``, ``velocity``, ``theta``,
-    ``xi``, ``xi_error``, ``poi_xy``, ``control_points``, ``others``: name -> ``{position,
-    control_points, issued_at, age, position_age}``, ``cost``, ``safety``): no decoding.
+    The same information is given in ``infos[agent]``, no decoding needed: by default
+    (``info_mode="arrays"``) an :class:`heatmon_env.info_arrays.AgentArrayInfo` of arrays
+    with fixed keys and shapes (``others_<field>``: a row per other agent, ``safety_<field>``),
+    as TorchRL's ``PettingZooWrapper`` needs; with ``info_mode="structured"`` an
+    :class:`heatmon_env.info.AgentInfo` (``others``: name -> ``{position, control_points,
+    issued_at, age, position_age}``, ``safety``), always in ``structured_infos`` too.
     ``state()`` gives the global state for centralised critics.
 
     ## Rewards
@@ -89,6 +92,8 @@ class HeatMonitoringEnv(ParallelEnv):
     action_mode : {"bezier", "velocity"}, keyword-only
     invalid_action : {"raise", "hold"}, keyword-only
         What ``step`` does with an invalid action (see "Action space"); default "raise".
+    info_mode : {"arrays", "structured"}, keyword-only
+        The form of ``infos[agent]`` (see "Observation space"); default "arrays".
     overrides : mapping, optional, keyword-only
         Scenario fields to replace, dotted for nested ones (``{"heat.k_d": 0.0}``).
     **field_overrides
@@ -107,10 +112,12 @@ class HeatMonitoringEnv(ParallelEnv):
         render_mode: str | None = None,
         action_mode: str = "bezier",
         invalid_action: str = "raise",
+        info_mode: str = "arrays",
         overrides: Mapping[str, Any] | None = None,
         **field_overrides: Any,
     ) -> None:
-        self.scenario = load_scenario(config, **_merge_overrides(overrides, field_overrides))
+        self.scenario = load_scenario(config, **merge_overrides(overrides, field_overrides))
+        self.info_mode = check_info_mode(info_mode)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(
                 f"render_mode: must be None, 'rgb_array' or 'human', got {render_mode!r}")
@@ -178,6 +185,8 @@ class HeatMonitoringEnv(ParallelEnv):
         self._fig = None
         self._np_random: np.random.Generator | None = None
         self._last_step = None
+        self._array_infos = ArrayInfos.of_world(self.possible_agents, self.world)
+        self.structured_infos: dict[str, AgentInfo] = {}  # of the last reset / step
 
     @staticmethod
     def _observation_index(n: int, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -230,7 +239,7 @@ class HeatMonitoringEnv(ParallelEnv):
         obs, infos = self._observe()
         if self.render_mode == "human":
             self.render()
-        return obs, infos
+        return obs, self._public_infos(infos)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
@@ -252,7 +261,12 @@ class HeatMonitoringEnv(ParallelEnv):
         out = self._finish_step(res)
         for ag, info in out[4].items():
             info["invalid_actions"] = int(self._invalid_actions[self._index[ag]])
-        return out
+        return (*out[:4], self._public_infos(out[4]))
+
+    def _public_infos(self, infos: dict[str, AgentInfo]) -> dict:
+        """``infos`` in the env's ``info_mode``; the structured view kept."""
+        self.structured_infos = infos
+        return infos if self.info_mode == "structured" else self._array_infos(infos)
 
     def _bezier_actions(self, actions: Mapping[str, Any], cp: F) -> bool:
         """All agents' valid Bezier actions at once; False when the one-by-one path (which
@@ -409,35 +423,20 @@ class HeatMonitoringEnv(ParallelEnv):
             self._fig = None
 
 
-def _merge_overrides(overrides: Mapping[str, Any] | None,
-                     field_overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """The scenario overrides of both forms; a keyword that names no scenario field is
-    refused here, where the env's options are known."""
-    fields = Scenario.model_fields
-    for key in field_overrides:
-        if key.split(".")[0] not in fields:
-            raise ScenarioError(
-                f"{key}: neither an env option ({', '.join(_OPTIONS)}) nor a scenario field"
-                f" ({', '.join(fields)})")
-    both = sorted(set(overrides or {}) & set(field_overrides))
-    if both:
-        raise ScenarioError(f"{both[0]}: given both in overrides and as a keyword")
-    return {**(overrides or {}), **field_overrides}
-
-
 def parallel_env(config: Config, *, render_mode: str | None = None, action_mode: str = "bezier",
-                 invalid_action: str = "raise", overrides: Mapping[str, Any] | None = None,
+                 invalid_action: str = "raise", info_mode: str = "arrays",
+                 overrides: Mapping[str, Any] | None = None,
                  **field_overrides: Any) -> HeatMonitoringEnv:
     """Make the parallel environment (see :class:`HeatMonitoringEnv` for the arguments)."""
     return HeatMonitoringEnv(config, render_mode=render_mode, action_mode=action_mode,
-                             invalid_action=invalid_action, overrides=overrides,
-                             **field_overrides)
+                             invalid_action=invalid_action, info_mode=info_mode,
+                             overrides=overrides, **field_overrides)
 
 
 def env(config: Config, *, render_mode: str | None = None, action_mode: str = "bezier",
-        invalid_action: str = "raise", overrides: Mapping[str, Any] | None = None,
-        **field_overrides: Any):
+        invalid_action: str = "raise", info_mode: str = "arrays",
+        overrides: Mapping[str, Any] | None = None, **field_overrides: Any):
     """The same environment under PettingZoo's AEC API, through its converter."""
     return parallel_to_aec(parallel_env(config, render_mode=render_mode, action_mode=action_mode,
-                                        invalid_action=invalid_action, overrides=overrides,
-                                        **field_overrides))
+                                        invalid_action=invalid_action, info_mode=info_mode,
+                                        overrides=overrides, **field_overrides))

@@ -46,7 +46,8 @@ while env.agents:
     actions = {a: env.action_space(a).sample() for a in env.agents}
     observations, rewards, terminations, truncations, infos = env.step(actions)
     total += rewards[agent]
-print(f"return {total:.2f}; safety interventions:", infos[agent]["safety"]["totals"])
+print(f"return {total:.2f}; QP interventions:", int(infos[agent]["safety_total_interventions"]))
+print("safety layer since reset:", env.structured_infos[agent]["safety"]["totals"])
 plt.imshow(env.render()); plt.axis("off"); plt.show()'''),
         ("md", "## Plug in a policy\n\nA policy maps one agent's observation and info to its "
                "action; `make_policy` builds one per agent. The PTF baseline commands "

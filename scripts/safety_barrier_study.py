@@ -57,7 +57,7 @@ def run(scenario: str, policy: str, model: str | None, class_k: str, gamma: floa
             over[f"{key}.gamma_braking"] = gamma
     sc = load_scenario(sc, **over)
     team = make_policy(policy, sc.agent_names)
-    env = heatmon_env.parallel_env(sc, action_mode=team.action_mode)
+    env = heatmon_env.parallel_env(sc, action_mode=team.action_mode, info_mode="structured")
     obs, infos = env.reset(seed=seed)
     team.reset(env, seed=seed)
     cost, t0 = 0.0, time.perf_counter()

@@ -35,7 +35,8 @@ def circling(infos: dict, t: float) -> dict:
 
 
 def run_scripted(steps: int, seed: int = 0, **over):
-    env = heatmon_env.parallel_env(SCENARIO, duration=steps * 0.05, **over)
+    env = heatmon_env.parallel_env(SCENARIO, duration=steps * 0.05, info_mode="structured",
+                                   **over)
     obs, infos = env.reset(seed=seed)
     hist = [(obs, infos)]
     while env.agents:
@@ -208,8 +209,9 @@ def test_drops_and_delays_are_reproducible_under_a_seed():
 
 
 def test_a_dropped_message_is_never_used():
-    env = heatmon_env.parallel_env(SCENARIO, duration=2.0, overrides=comm(
-        heat_map="consensus", drop_probability=0.5, delay=1))
+    env = heatmon_env.parallel_env(SCENARIO, duration=2.0, info_mode="structured",
+                                   overrides=comm(heat_map="consensus", drop_probability=0.5,
+                                                  delay=1))
     _, infos = env.reset(seed=1)
     comms = env._comms
     used: list[tuple[int, int, int, int]] = []

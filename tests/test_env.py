@@ -87,7 +87,7 @@ def test_observations_in_space_and_layout():
     np.testing.assert_allclose(poi[:, :2], info["poi_xy"] - info["position"][:2], rtol=1e-6)
     np.testing.assert_allclose(poi[:, 2], info["xi"], rtol=1e-6)
     other = o[9 + 3 * m:].reshape(n - 1, 15)
-    np.testing.assert_allclose(other[0, :3], info["others"]["uav_0"]["position"]
+    np.testing.assert_allclose(other[0, :3], info["others_position"][0]  # uav_0, first
                                - info["position"], atol=1e-6)
     for _ in range(10):
         obs, *_ = env.step({ag: env.action_space(ag).sample() for ag in env.agents})
@@ -194,7 +194,7 @@ def test_env_options_are_keyword_only_and_overrides_explicit():
 
 def test_unknown_keyword_is_refused_naming_both_kinds():
     with pytest.raises(ScenarioError, match=r"render_mod: neither an env option \(render_mode,"
-                                            r" action_mode, invalid_action, overrides\) nor a"
+                                            r" action_mode, invalid_action, info_mode, overrides\) nor a"
                                             r" scenario field"):
         heatmon_env.parallel_env("single_uav", render_mod="human")
     with pytest.raises(ScenarioError, match=r"colour: unknown key"):

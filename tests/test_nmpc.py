@@ -382,8 +382,8 @@ def test_buffered_halfspace_constraint_holds():
             info = infos[ag]
             r_s = team.policies[ag].config.r_s
             cp = a.reshape(4, 3)
-            (other,) = info["others"].values()
-            p_r = bezier.position(other["control_points"], t + dtc, tf)[:, :2]
+            (other_cp,) = info["others_control_points"]  # the one other UAV's curve
+            p_r = bezier.position(other_cp, t + dtc, tf)[:, :2]
             p_i0 = info["position"][:2]
             p_ri = p_r - p_i0
             p = bezier.position(cp, t, tf)[:, :2]

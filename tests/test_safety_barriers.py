@@ -129,7 +129,7 @@ def velocity_repro(collision_model):
     """The pair of three_uav_kd1 that flies in parallel while closing in (velocity mode)."""
     over = {f"robots.{j}.safety.collision_model": collision_model for j in range(3)}
     env = heatmon_env.parallel_env("three_uav_kd1", action_mode="velocity", overrides=over,
-                                   duration=20.0)
+                                   duration=20.0, info_mode="structured")
     env.reset(seed=0)
     dmin, info = np.inf, None
     for k in range(400):
@@ -262,7 +262,7 @@ def test_violations_are_measured_without_a_safety_layer():
          "robots": [{"kind": "uav", "start": [1.5, 2.0, 1.0], "safety": {"enabled": False}},
                     {"kind": "uav", "start": [3.5, 2.0, 1.0], "safety": {"enabled": False}},
                     {"kind": "ugv", "start": [4.0, 1.0, 1.57], "safety": {"enabled": False}}]}
-    env = heatmon_env.parallel_env(d, action_mode="velocity")
+    env = heatmon_env.parallel_env(d, action_mode="velocity", info_mode="structured")
     _, infos = env.reset(seed=0)
     s0 = infos["uav_0"]["safety"]
     assert s0["violations"] == {"collision": 0, "boundary": 0, "no_fly": 0}

@@ -363,7 +363,7 @@ def test_bad_action_is_held_and_counted(envs, mode, action, problem):
         np.testing.assert_array_equal(infos[agent]["control_points"], np.tile(p0, (4, 1)))
         assert infos[agent]["invalid_actions"] == k
         assert all(infos[a]["invalid_actions"] == 0 for a in env.agents if a != agent)
-        assert infos[agent]["safety"]["qp_failures"] == 0
+        assert infos[agent]["safety_qp_failures"] == 0
         for a in env.agents:
             assert env.observation_space(a).contains(obs[a]) and np.isfinite(rewards[a])
     env.reset(seed=0)

@@ -37,8 +37,8 @@ def _compare(config: str, mode: str, n_copies: int = 2, steps: int = 200, seed: 
     venv.seed(seed)
     obs = venv.reset()
     n = venv.n_agents
-    pzs = [heatmon_env.parallel_env(config, action_mode=mode, duration=duration)
-           for _ in range(n_copies)]
+    pzs = [heatmon_env.parallel_env(config, action_mode=mode, duration=duration,
+                                    info_mode="structured") for _ in range(n_copies)]
     for e, pz in enumerate(pzs):
         o, _ = pz.reset(seed=seed + e)
         np.testing.assert_array_equal(obs[e * n:(e + 1) * n],

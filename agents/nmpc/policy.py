@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from heatmon_env import bezier
 from heatmon_env.info import AgentInfo
+from heatmon_env.info_arrays import others_array
 from heatmon_env.scenario import NMPCConfig
 
 from ..base import Policy, SolverStats, register_policy
@@ -54,9 +55,10 @@ class NMPCPolicy(Policy):
     flattened (UGV: ``z = 0``). ``c0, c1`` (and ``c2`` with acceleration continuity
     (20)) are fixed by the measured state and the previous curve
     (:func:`heatmon_env.bezier.continuity_points`); the free control points are the
-    decision variables. Read from ``info`` (:class:`heatmon_env.info.AgentInfo`): own
-    ``position``, ``velocity``, ``theta``, ``control_points``, the heats ``xi``, the
-    ``poi_xy`` and the ``control_points`` the ``others`` shared.
+    decision variables. Read from ``info`` (either view: :class:`heatmon_env.info.AgentInfo`
+    or :class:`heatmon_env.info_arrays.AgentArrayInfo`): own ``position``, ``velocity``,
+    ``theta``, ``control_points``, the heats ``xi``, the ``poi_xy`` and the control points
+    the others shared.
 
     ## Cost
     ``min sum_k ||xi_k||_H^2 + J_v (15) + J_u (16)/(31) + J_r (17) + J_z (28)`` subject
@@ -186,12 +188,11 @@ class NMPCPolicy(Policy):
         p[sl["theta0"]] = info.get("theta", 0.0)
         p[sl["xi0"]] = info["xi"]
         p[sl["poi"]] = np.ravel(info["poi_xy"])
-        if st.n_others:
-            others = info["others"]
+        if st.n_others:  # the others' curves, scenario order (either info view)
+            others = others_array(info, "control_points")[:, :, :2]
             basis = pr.formulation.others_basis
-            for r, a in enumerate(self._others):
-                cps = np.asarray(others[a]["control_points"], float)[:, :2]
-                np.matmul(basis, cps, out=self._p_others[:, r, :])
+            for r in range(len(self._others)):
+                np.matmul(basis, others[r], out=self._p_others[:, r, :])
         if st.k_r > 0:
             np.matmul(pr.formulation.previous_basis, prev, out=self._p_prev)  # (17)
         return p, prev

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from heatmon_env.info import AgentInfo
+from heatmon_env.info_arrays import others_array
 
 from ..base import Policy, SolverStats, register_policy
 from ..validation import validate_options
@@ -66,7 +67,7 @@ class PTFPolicy(Policy):
     ## Cost
     None explicitly: the field draws the robot to POIs of high reward, and a visit
     drains the reward of the POI, so the robot moves on. Each agent runs its own field
-    on what it observes (``info["position"]``, ``info["others"]``, ``info["xi"]``,
+    on what it observes (``info["position"]``, the others' positions, ``info["xi"]``,
     ``info["poi_xy"]``, ``info["t"]``); as all see the same positions, their rewards agree.
 
     ## Episode handling
@@ -223,8 +224,7 @@ class PTFPolicy(Policy):
     def act(self, observation: np.ndarray, info: AgentInfo) -> np.ndarray:
         p = np.asarray(info["position"], float)
         poi_xy = np.asarray(info["poi_xy"], float)
-        others = [np.asarray(o["position"], float)[:2] for o in info.get("others", {}).values()]
-        others_xy = np.array(others).reshape(-1, 2)
+        others_xy = others_array(info, "position")[:, :2]  # either info view
         robots_xy = np.vstack([p[None, :2], others_xy])
         self.update_rewards(float(info["t"]), robots_xy, poi_xy, info["xi"])
         _, grad = self.potential(p[:2], poi_xy, others_xy)

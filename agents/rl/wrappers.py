@@ -82,8 +82,10 @@ class NormalizedActionParallelEnv(BaseParallelWrapper):
                  render_mode: str | None = None, lean_infos: bool = False,
                  **overrides: Any) -> None:
         scenario = load_scenario(config, **overrides)
-        super().__init__(HeatMonitoringEnv(scenario, render_mode=render_mode,
-                                           action_mode=action_mode))
+        # lean: t and cost only, taken from the structured view without building the arrays
+        super().__init__(HeatMonitoringEnv(
+            scenario, render_mode=render_mode, action_mode=action_mode,
+            info_mode="structured" if lean_infos else "arrays"))
         self._kwargs = {"config": scenario, "action_mode": action_mode,
                         "render_mode": render_mode, "lean_infos": lean_infos}
         self.render_mode = render_mode  # SuperSuit and SB3 read it

@@ -1,0 +1,41 @@
+"""The env's own keyword options, and its scenario overrides given as keywords.
+
+:func:`merge_overrides` tells the env's options from scenario fields, so that a keyword
+that is neither is refused in one line listing both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from .info_arrays import INFO_MODES
+from .scenario import Scenario, ScenarioError
+
+__all__ = ["OPTIONS", "check_info_mode", "merge_overrides"]
+
+#: the env's own keywords (everything else is a scenario field)
+OPTIONS = ("render_mode", "action_mode", "invalid_action", "info_mode", "overrides")
+
+
+def check_info_mode(info_mode: str) -> str:
+    """``info_mode`` itself, or a ``ValueError`` naming the allowed values."""
+    if info_mode not in INFO_MODES:
+        raise ValueError(f"info_mode: must be 'arrays' or 'structured', got {info_mode!r}")
+    return info_mode
+
+
+def merge_overrides(overrides: Mapping[str, Any] | None,
+                    field_overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The scenario overrides of both forms; a keyword that names no scenario field is
+    refused here, where the env's options are known."""
+    fields = Scenario.model_fields
+    for key in field_overrides:
+        if key.split(".")[0] not in fields:
+            raise ScenarioError(
+                f"{key}: neither an env option ({', '.join(OPTIONS)}) nor a scenario field"
+                f" ({', '.join(fields)})")
+    both = sorted(set(overrides or {}) & set(field_overrides))
+    if both:
+        raise ScenarioError(f"{both[0]}: given both in overrides and as a keyword")
+    return {**(overrides or {}), **field_overrides}
