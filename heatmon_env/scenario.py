@@ -10,7 +10,9 @@ What is checked (each model's docstring gives its fields' ranges):
 * every number is finite (NaN and inf are refused) and in its range
   (:mod:`heatmon_env.scenario_parts` has the number types);
 * times: ``physics_dt`` divides ``control_dt``; ``horizon`` and ``duration`` are at
-  least one control period; an agent's ``nmpc.dt`` is at most the horizon;
+  least one control period, ``duration`` at most 10^6 s, and the heats' bounds over the
+  episode (:func:`heatmon_env.heat.heat_bounds`) fit float32; an agent's ``nmpc.dt`` is
+  at most the horizon;
 * lengths: per-POI values (heat gains, ``pois.xi0``) scalar or one per POI, ``K1``/``K2``
   scalar or one per axis, POI positions and zone centres ``[x, y]``, starts of 3;
 * places: POIs and random-POI regions inside the area, POIs outside the no-fly zones
@@ -63,7 +65,14 @@ from .config_files import (
     packaged_config,
     read_yaml_mapping,
 )
-from .scenario_checks import check_heat, check_pois, check_robots, check_times, format_error
+from .scenario_checks import (
+    check_heat,
+    check_heat_bounds,
+    check_pois,
+    check_robots,
+    check_times,
+    format_error,
+)
 from .scenario_comms import Communication, CommunicationField
 from .scenario_parts import (
     Area,
@@ -220,6 +229,7 @@ class Scenario(_Strict):
     def _check(self) -> Scenario:
         check_times(self.control_dt, self.physics_dt, self.horizon, self.duration)
         check_heat(self.heat, self.pois)
+        check_heat_bounds(self.heat, self.pois, self.duration)
         check_pois(self.pois, self.area, self.no_fly_zones)
         for j, r in enumerate(self.robots):
             if r.name is None:

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 from pydantic import ValidationError
 
+from .heat import heat_bounds
 from .scenario_parts import Area, HeatGains, NoFlyZone, POIs, SafetyConfig
 
 __all__ = ["check_heat", "check_pois", "check_robots", "check_times", "format_error"]
@@ -32,8 +33,12 @@ class Robot(Protocol):
     safety: SafetyConfig
 
 
+MAX_DURATION = 1e6  # [s], about 11.6 days: 2e7 control periods at 20 Hz
+
+
 def check_times(control_dt: float, physics_dt: float, horizon: float, duration: float) -> None:
-    """``physics_dt`` divides ``control_dt``; horizon and duration >= one control period."""
+    """``physics_dt`` divides ``control_dt``; horizon and duration >= one control period;
+    ``duration <= MAX_DURATION`` (the heats' observation bounds grow with ``T``)."""
     ratio = control_dt / physics_dt
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ValueError(
@@ -42,6 +47,20 @@ def check_times(control_dt: float, physics_dt: float, horizon: float, duration: 
         if value < control_dt - 1e-12:
             raise ValueError(f"{key}: must be >= control_dt = {control_dt}, one control"
                              f" period (got {value})")
+    if duration > MAX_DURATION:
+        raise ValueError(f"duration: must be <= {MAX_DURATION:g} s (got {duration:g})")
+
+
+def check_heat_bounds(heat: HeatGains, pois: POIs, duration: float) -> None:
+    """The heats' bounds over the episode (:func:`heatmon_env.heat.heat_bounds`) fit the
+    float32 observation space."""
+    xi0 = pois.xi0 if pois.positions is not None else pois.random.xi0
+    lo, hi = heat_bounds(xi0, heat.k_r, heat.k_d, duration)
+    limit = float(np.finfo(np.float32).max) / 2
+    if not (abs(lo) < limit and abs(hi) < limit):
+        raise ValueError(f"heat.k_r: heats could reach {max(abs(lo), abs(hi)):.3g} over"
+                         f" duration {duration:g} s, beyond the float32 observations'"
+                         f" range (keep 0.9 max(k_r) T + max(xi0) below {limit:.3g})")
 
 
 def per_poi(value: Any, m: int, field: str) -> None:

@@ -84,6 +84,10 @@ OUT_OF_RANGE = [
     ("single_uav", {"area.ly": -1.0}, "area.ly: must be > 0 (got -1.0)"),
     ("single_uav", {"physics_dt": 0.03},
      "physics_dt: must divide control_dt exactly (got 0.03 and 0.05)"),
+    ("single_uav", {"duration": 1e300}, "duration: must be <= 1e+06 s (got 1e+300)"),
+    ("single_uav", {"heat.k_r": 1e300},
+     "heat.k_r: heats could reach 1.35e+302 over duration 150 s, beyond the float32"
+     " observations' range (keep 0.9 max(k_r) T + max(xi0) below 1.7e+38)"),
     ("single_uav", {"duration": 0.01},
      "duration: must be >= control_dt = 0.05, one control period (got 0.01)"),
     ("single_uav", {"horizon": 0.01},
