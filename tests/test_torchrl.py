@@ -86,3 +86,15 @@ def test_wrapped_config_passes_spec_checks_and_replays(name):
         act = td[g, "action"]
         assert float(act.std()) > 0.1
     _replay(name, td, env.group_map, seed=7)
+
+
+def test_aec_form_with_a_mask():
+    """The AEC form (``heatmon_env.env``) needs ``use_mask=True``: one group per agent, one
+    agent acting per TorchRL step, so the time advances once every N steps."""
+    env = PettingZooWrapper(env=heatmon_env.env("three_uav_kd1", duration=0.5), use_mask=True)
+    assert env.group_map == {a: [a] for a in ("uav_0", "uav_1", "uav_2")}
+    check_env_specs(env)
+    td = env.rollout(9, tensordict=env.reset(seed=0), auto_reset=False)
+    t = td["next", "uav_0", "info", "t"][:, 0].numpy()
+    # the world steps when the last of the three has acted
+    np.testing.assert_allclose(t, 0.05 * ((np.arange(9) + 1) // 3), rtol=0, atol=1e-7)
