@@ -10,11 +10,13 @@ import pytest
 
 import heatmon_env
 from agents.ptf import PTFPolicy
+from heatmon_env.info import AgentInfo
 from heatmon_env.info_arrays import AgentArrayInfo, others_array
 from heatmon_env.safety.monitor import KINDS
 from heatmon_env.scenario import list_configs
 
 KEYS = set(typing.get_type_hints(AgentArrayInfo))
+STRUCTURED = set(typing.get_type_hints(AgentInfo)) | {"invalid_actions"}
 
 
 def _pair(name: str, steps: int, seed: int = 3):
@@ -74,7 +76,11 @@ def test_arrays_hold_the_structured_infos_with_fixed_shapes(name):
         assert set(arr_infos) == set(st_infos) == set(names)
         for a in names:
             arr = arr_infos[a]
-            assert set(arr) == KEYS
+            # a key the structured view has beyond AgentInfo's is passed through as it is
+            extra = {k for k in st_infos[a] if k not in STRUCTURED}
+            assert set(arr) == KEYS | extra
+            for k in extra:
+                np.testing.assert_array_equal(arr[k], st_infos[a][k], err_msg=k)
             for key, val in arr.items():
                 assert isinstance(val, np.ndarray) and val.dtype.kind in "if", key
                 assert (val.shape, val.dtype) == (first[a][key].shape, first[a][key].dtype), key
@@ -138,3 +144,17 @@ def test_nmpc_reads_the_same_parameters_from_both_views():
     np.testing.assert_array_equal(p_arr, p_st)
     others = p_arr[pols[0].problem.formulation.slices["others"]]
     assert np.abs(others).max() > 0.1  # the others' predicted positions, in metres
+
+
+def test_further_keys_pass_through_as_arrays():
+    """A key beyond AgentInfo's reaches the arrays view: an array as it is (bool as int64),
+    a mapping flattened as key_sub, anything else refused naming the key."""
+    env = heatmon_env.parallel_env("single_uav", duration=0.1, info_mode="structured")
+    _, infos = env.reset(seed=0)
+    conv = env._array_infos
+    info = dict(infos["uav_0"], poi_active=np.array([True, False]), battery={"level": 0.5})
+    arr = conv({"uav_0": info})["uav_0"]
+    np.testing.assert_array_equal(arr["poi_active"], [1, 0])
+    assert arr["poi_active"].dtype == np.int64 and arr["battery_level"] == 0.5
+    with pytest.raises(TypeError, match=r"infos: 'label' is str, not a number or an array"):
+        conv({"uav_0": dict(infos["uav_0"], label="a")})
