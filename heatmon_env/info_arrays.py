@@ -1,14 +1,15 @@
 """``infos[agent]`` as arrays of fixed shape: the env's default (``info_mode="arrays"``).
 
 Clients that turn every info value into a tensor need numbers or arrays whose keys, shapes
-and dtypes stay the same through the episode. TorchRL's ``PettingZooWrapper`` (and
-BenchMARL on top of it) builds its info spec from the infos of ``reset``, one entry per key
-with the shape of ``torch.as_tensor(value)``, and writes every step's values in place; a
-nested dict, or a key that appears only later, fails there. :class:`AgentArrayInfo` holds
+and dtypes stay the same through the episode. TorchRL's ``PettingZooWrapper`` builds its
+info spec from the infos of ``reset``, one entry per key with the shape of
+``torch.as_tensor(value)``, and writes every step's values in place; a nested dict, or a
+key that appears only later, fails there. :class:`AgentArrayInfo` holds
 what :class:`heatmon_env.info.AgentInfo` holds, with its two nested entries laid out flat:
 
 * ``others`` (name -> :class:`~heatmon_env.info.OtherAgentInfo`) becomes ``others_<field>``
-  arrays with one row per other agent in scenario order (the order of the observation);
+  arrays with one row per other agent in scenario order (the order of the observation;
+  an agent missing from ``others`` gets a row of NaN);
 * ``safety`` (:class:`~heatmon_env.info.SafetyInfo`) becomes ``safety_<field>`` entries,
   one per barrier kind of :data:`heatmon_env.safety.monitor.KINDS` whether the scenario has
   it or not: a kind it lacks has no rows (``(0,)``), ``+inf`` as its smallest distance and
