@@ -121,7 +121,12 @@ class ArrayInfos:
                 elif key == "safety":
                     if id(val) not in shared:
                         shared[id(val)] = self._safety(val)
-                    d.update({k: v.copy() for k, v in shared[id(val)].items()})
+                    for k, v in shared[id(val)].items():
+                        d[k] = v.copy()
+                elif type(val) is float:  # the common cases first: t, theta, cost
+                    d[key] = np.array(val)
+                elif type(val) is np.ndarray and val.dtype.kind == "f":
+                    d[key] = val.copy()
                 else:
                     _put(d, key, val)
             if "invalid_actions" not in d:
@@ -131,16 +136,22 @@ class ArrayInfos:
 
     def _others(self, agent: str, others: Mapping[str, Any], d: dict[str, Any]) -> None:
         names = self.others[agent]
-        full = all(b in others for b in names)
-        for field, shape in _OTHER_FIELDS.items():
-            if full and names:
-                arr = np.array([others[b][field] for b in names], float)
-            else:  # an agent it has no entry of (none in these scenarios): NaN rows
+        try:  # every other agent with every field: one array per kind of field
+            rows = [others[b] for b in names]
+            pos = np.array([o["position"] for o in rows], float).reshape(len(names), 3)
+            cps = np.array([o["control_points"] for o in rows], float).reshape(len(names), 4, 3)
+            times = np.array([(o["issued_at"], o["age"], o["position_age"]) for o in rows],
+                             float).reshape(len(names), 3).T.copy()
+        except KeyError:  # an agent or a field missing (none in these scenarios): NaN there
+            for field, shape in _OTHER_FIELDS.items():
                 arr = np.full((len(names), *shape), np.nan)
                 for r, name in enumerate(names):
-                    if name in others:
+                    if field in others.get(name, {}):
                         arr[r] = others[name][field]
-            d[f"others_{field}"] = arr.reshape(len(names), *shape)
+                d[f"others_{field}"] = arr
+            return
+        d["others_position"], d["others_control_points"] = pos, cps
+        d["others_issued_at"], d["others_age"], d["others_position_age"] = times
 
     def _safety(self, s: Mapping[str, Any]) -> dict[str, Any]:
         d: dict[str, Any] = {

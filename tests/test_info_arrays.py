@@ -158,3 +158,14 @@ def test_further_keys_pass_through_as_arrays():
     assert arr["poi_active"].dtype == np.int64 and arr["battery_level"] == 0.5
     with pytest.raises(TypeError, match=r"infos: 'label' is str, not a number or an array"):
         conv({"uav_0": dict(infos["uav_0"], label="a")})
+
+
+def test_an_other_agent_missing_from_the_structured_view_gets_a_row_of_nan():
+    env = heatmon_env.parallel_env("three_uav_kd1", duration=0.1, info_mode="structured")
+    _, infos = env.reset(seed=0)
+    info = dict(infos["uav_0"])
+    info["others"] = {"uav_1": info["others"]["uav_1"]}  # uav_2 not known
+    arr = env._array_infos({"uav_0": info})["uav_0"]
+    assert arr["others_position"].shape == (2, 3) and arr["others_age"].shape == (2,)
+    np.testing.assert_array_equal(arr["others_position"][0], info["others"]["uav_1"]["position"])
+    assert np.isnan(arr["others_position"][1]).all() and np.isnan(arr["others_age"][1])
