@@ -48,8 +48,8 @@ class ChargingRule:
 
     def action(self, agent: str, info: dict) -> NDArray[np.float32] | None:
         """The home-bound agent's action, or None when its own policy acts."""
-        bat = info["battery"]
-        frac = bat["fraction"]
+        bat = _battery(info)
+        frac = float(bat["fraction"])
         if not self.home[agent] and frac < self.low:
             self.home[agent] = True
         elif self.home[agent] and frac >= self.full:
@@ -72,6 +72,14 @@ class ChargingRule:
         cp[1] = p + v * self.horizon / 3.0  # (19)
         cp[2] = cp[3] = p + step  # at rest at the end of the horizon
         return cp.ravel().astype(np.float32)
+
+
+def _battery(info: dict) -> dict:
+    """The battery entries of either info view (``battery`` of the structured one,
+    ``battery_<field>`` of the arrays one)."""
+    if "battery" in info:
+        return info["battery"]
+    return {k: info[f"battery_{k}"] for k in ("fraction", "stations")}
 
 
 def charging_rule(env: Any) -> ChargingRule | None:

@@ -19,7 +19,7 @@ from typing import Any, TypedDict
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BatteryInfo", "EnergyView"]
+__all__ = ["BatteryInfo", "EnergyView", "NoEnergy", "energy_view"]
 
 F = NDArray[np.float64]
 
@@ -106,3 +106,25 @@ class EnergyView:
                 terms[names[j]] = True
         present = self.battery.present
         self.env.agents = [a for a in self.env.agents if present[self.env._index[a]]]
+
+
+class NoEnergy:
+    """The env's view without batteries: nothing appended, nothing terminated."""
+
+    def bounds(self, lo: NDArray[np.float32], hi: NDArray[np.float32]) -> tuple[
+            NDArray[np.float32], NDArray[np.float32]]:
+        return lo, hi
+
+    def observe(self, all_obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        return all_obs
+
+    def update_infos(self, infos: dict[str, dict], index: dict[str, int]) -> None:
+        pass
+
+    def finish(self, terms: dict[str, bool]) -> None:
+        pass
+
+
+def energy_view(env: Any, others_idx: NDArray[np.int64]) -> EnergyView | NoEnergy:
+    """:class:`EnergyView` when ``env``'s world has batteries, else :class:`NoEnergy`."""
+    return EnergyView(env, others_idx) if env.world.battery is not None else NoEnergy()

@@ -1,15 +1,28 @@
-"""The environment's keyword options, told apart from scenario overrides."""
+"""The env's own keyword options, and its scenario overrides given as keywords.
+
+:func:`merge_overrides` tells the env's options from scenario fields, so that a keyword
+that is neither is refused in one line listing both.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from typing import Any
 
+from .info_arrays import INFO_MODES
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["OPTIONS", "merge_overrides"]
+__all__ = ["OPTIONS", "check_info_mode", "merge_overrides"]
 
-OPTIONS = ("render_mode", "action_mode", "invalid_action", "overrides")  # the env's own
+#: the env's own keywords (everything else is a scenario field)
+OPTIONS = ("render_mode", "action_mode", "invalid_action", "info_mode", "overrides")
+
+
+def check_info_mode(info_mode: str) -> str:
+    """``info_mode`` itself, or a ``ValueError`` naming the allowed values."""
+    if info_mode not in INFO_MODES:
+        raise ValueError(f"info_mode: must be 'arrays' or 'structured', got {info_mode!r}")
+    return info_mode
 
 
 def merge_overrides(overrides: Mapping[str, Any] | None,

@@ -16,10 +16,11 @@ from pettingzoo.utils import parallel_to_aec
 from . import bezier
 from .actions import INVALID_ACTION_MODES, action_shapes, check_action, expected_action
 from .comms import Comms
-from .energy_env import EnergyView
-from .env_options import merge_overrides
+from .energy_env import energy_view
+from .env_options import check_info_mode, merge_overrides
 from .heat import heat_bounds, sigma
 from .info import AgentInfo, SafetyInfo, safety_info
+from .info_arrays import ArrayInfos
 from .render import RENDER_MODES, RenderState
 from .scenario import Scenario, load_scenario
 from .world import World
@@ -57,18 +58,20 @@ class HeatMonitoringEnv(ParallelEnv):
     the infos of every ``step``). An action for an unknown agent is always refused.
 
     ## Observation space
-    ``Box(9 + 3 M + 15 (N - 1),)`` float32 (``+ N`` with batteries: energy fraction and
-    presence bits, :mod:`heatmon_env.energy_env`), every entry bounded. For agent j, in order:
+    ``Box(9 + 3 M + 15 (N - 1),)`` float32 (``+ N`` with batteries, :mod:`.energy_env`),
+    every entry bounded. For agent j, in order:
 
     * own state: ``p`` (3), ``v`` (3), ``cos theta``, ``sin theta``, ``t / T`` (9);
     * per POI i: ``mu_i - Pi p`` (2), ``xi_i`` (1) (the agent's estimate under consensus);
     * per other agent r (scenario order): ``p_r - p`` (3) and its last received control
       points relative to ``p`` (12) (``communication:``, :mod:`heatmon_env.comms`).
 
-    The same information is given structured in ``infos[agent]``, an
-    :class:`heatmon_env.info.AgentInfo` (keys ``t``, ``position``, ``velocity``, ``theta``,
-    ``xi``, ``xi_error``, ``poi_xy``, ``control_points``, ``others``: name -> ``{position,
-    control_points, issued_at, age, position_age}``, ``cost``, ``safety``): no decoding.
+    The same information is given in ``infos[agent]``, no decoding needed: by default
+    (``info_mode="arrays"``) an :class:`heatmon_env.info_arrays.AgentArrayInfo` of arrays
+    with fixed keys and shapes (``others_<field>``: a row per other agent, ``safety_<field>``),
+    as TorchRL's ``PettingZooWrapper`` needs; with ``info_mode="structured"`` an
+    :class:`heatmon_env.info.AgentInfo` (``others``: name -> ``{position, control_points,
+    issued_at, age, position_age}``, ``safety``), always in ``structured_infos`` too.
     ``state()`` gives the global state for centralised critics.
 
     ## Rewards
@@ -78,9 +81,8 @@ class HeatMonitoringEnv(ParallelEnv):
     the barrier minima over the period, QP interventions and failures.
 
     ## Episode end
-    Truncation after ``duration / control_dt`` steps; agents are removed in the step they
-    finish. With batteries (``energy:``, :mod:`heatmon_env.energy_env`) a robot that runs
-    out is terminated in that step and leaves ``agents``; otherwise no termination.
+    Termination only of a robot whose battery runs out (:mod:`.energy_env`). Truncation
+    after ``duration / control_dt`` steps; agents are removed in the step they finish.
 
     ## Arguments
     config : str, Path, mapping or Scenario
@@ -92,6 +94,8 @@ class HeatMonitoringEnv(ParallelEnv):
     action_mode : {"bezier", "velocity"}, keyword-only
     invalid_action : {"raise", "hold"}, keyword-only
         What ``step`` does with an invalid action (see "Action space"); default "raise".
+    info_mode : {"arrays", "structured"}, keyword-only
+        The form of ``infos[agent]`` (see "Observation space"); default "arrays".
     overrides : mapping, optional, keyword-only
         Scenario fields to replace, dotted for nested ones (``{"heat.k_d": 0.0}``).
     **field_overrides
@@ -110,10 +114,12 @@ class HeatMonitoringEnv(ParallelEnv):
         render_mode: str | None = None,
         action_mode: str = "bezier",
         invalid_action: str = "raise",
+        info_mode: str = "arrays",
         overrides: Mapping[str, Any] | None = None,
         **field_overrides: Any,
     ) -> None:
         self.scenario = load_scenario(config, **merge_overrides(overrides, field_overrides))
+        self.info_mode = check_info_mode(info_mode)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(
                 f"render_mode: must be None, 'rgb_array' or 'human', got {render_mode!r}")
@@ -153,9 +159,8 @@ class HeatMonitoringEnv(ParallelEnv):
         oth = np.full(15 * (n - 1), span)
         self._obs_lo = np.r_[own_lo, poi_lo, -oth].astype(np.float32)
         self._obs_hi = np.r_[own_hi, poi_hi, oth].astype(np.float32)
-        self._energy = EnergyView(self, self._others_idx) if self.world.battery else None
-        if self._energy:  # batteries: energy fraction and presence bits (energy_env.py)
-            self._obs_lo, self._obs_hi = self._energy.bounds(self._obs_lo, self._obs_hi)
+        self._energy = energy_view(self, self._others_idx)  # batteries (energy_env.py)
+        self._obs_lo, self._obs_hi = self._energy.bounds(self._obs_lo, self._obs_hi)
         self._obs_spaces = {
             ag: spaces.Box(self._obs_lo, self._obs_hi, dtype=np.float32)
             for ag in self.possible_agents
@@ -184,6 +189,8 @@ class HeatMonitoringEnv(ParallelEnv):
         self._fig = None
         self._np_random: np.random.Generator | None = None
         self._last_step = None
+        self._array_infos = ArrayInfos.of_world(self.possible_agents, self.world)
+        self.structured_infos: dict[str, AgentInfo] = {}  # of the last reset / step
 
     @staticmethod
     def _observation_index(n: int, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -236,7 +243,7 @@ class HeatMonitoringEnv(ParallelEnv):
         obs, infos = self._observe()
         if self.render_mode == "human":
             self.render()
-        return obs, infos
+        return obs, self._public_infos(infos)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
@@ -258,7 +265,12 @@ class HeatMonitoringEnv(ParallelEnv):
         out = self._finish_step(res)
         for ag, info in out[4].items():
             info["invalid_actions"] = int(self._invalid_actions[self._index[ag]])
-        return out
+        return (*out[:4], self._public_infos(out[4]))
+
+    def _public_infos(self, infos: dict[str, AgentInfo]) -> dict:
+        """``infos`` in the env's ``info_mode``; the structured view kept."""
+        self.structured_infos = infos
+        return infos if self.info_mode == "structured" else self._array_infos(infos)
 
     def _bezier_actions(self, actions: Mapping[str, Any], cp: F) -> bool:
         """All agents' valid Bezier actions at once; False when the one-by-one path (which
@@ -321,8 +333,7 @@ class HeatMonitoringEnv(ParallelEnv):
         rewards = {ag: float(reward) for ag in agents}
         terms = {ag: False for ag in agents}
         truncs = {ag: bool(truncated) for ag in agents}
-        if self._energy:  # robots that ran out: terminated, then gone
-            self._energy.finish(terms)
+        self._energy.finish(terms)  # robots that ran out: terminated, then gone
         if truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -341,8 +352,7 @@ class HeatMonitoringEnv(ParallelEnv):
         src = np.concatenate([p.ravel(), v.ravel(), np.cos(th), np.sin(th), [tfrac],
                               w.poi_xy.ravel(), w.xi, cp.ravel(), [0.0]])
         all_obs = self._comms.gather(src, self._obs_plus, self._obs_minus).astype(np.float32)
-        if self._energy:
-            all_obs = self._energy.observe(all_obs)
+        all_obs = self._energy.observe(all_obs)
         np.minimum(np.maximum(all_obs, self._obs_lo, out=all_obs), self._obs_hi, out=all_obs)
         obs, infos = {}, {}
         safety = self._safety_info()
@@ -370,8 +380,7 @@ class HeatMonitoringEnv(ParallelEnv):
                 "safety": safety,
             }
         self._comms.update_infos(infos, self._index)
-        if self._energy:
-            self._energy.update_infos(infos, self._index)
+        self._energy.update_infos(infos, self._index)
         return obs, infos
 
     def _safety_info(self) -> SafetyInfo:
@@ -422,18 +431,19 @@ class HeatMonitoringEnv(ParallelEnv):
 
 
 def parallel_env(config: Config, *, render_mode: str | None = None, action_mode: str = "bezier",
-                 invalid_action: str = "raise", overrides: Mapping[str, Any] | None = None,
+                 invalid_action: str = "raise", info_mode: str = "arrays",
+                 overrides: Mapping[str, Any] | None = None,
                  **field_overrides: Any) -> HeatMonitoringEnv:
     """Make the parallel environment (see :class:`HeatMonitoringEnv` for the arguments)."""
     return HeatMonitoringEnv(config, render_mode=render_mode, action_mode=action_mode,
-                             invalid_action=invalid_action, overrides=overrides,
-                             **field_overrides)
+                             invalid_action=invalid_action, info_mode=info_mode,
+                             overrides=overrides, **field_overrides)
 
 
 def env(config: Config, *, render_mode: str | None = None, action_mode: str = "bezier",
-        invalid_action: str = "raise", overrides: Mapping[str, Any] | None = None,
-        **field_overrides: Any):
+        invalid_action: str = "raise", info_mode: str = "arrays",
+        overrides: Mapping[str, Any] | None = None, **field_overrides: Any):
     """The same environment under PettingZoo's AEC API, through its converter."""
     return parallel_to_aec(parallel_env(config, render_mode=render_mode, action_mode=action_mode,
-                                        invalid_action=invalid_action, overrides=overrides,
-                                        **field_overrides))
+                                        invalid_action=invalid_action, info_mode=info_mode,
+                                        overrides=overrides, **field_overrides))

@@ -66,7 +66,9 @@ def test_charging_at_a_station_raises_energy_at_the_rate_capped_at_capacity(star
     _, infos = env.reset(seed=0)
     obs, _, _, _, infos = env.step({"uav_0": bezier.hold(env.world.team.p[0]).ravel()})
     assert env.world.battery.E[0] == pytest.approx(expected, abs=1e-12)
-    assert infos["uav_0"]["battery"]["charging"] and infos["uav_0"]["battery"]["charges"] == 1
+    assert infos["uav_0"]["battery_charging"] == 1 and infos["uav_0"]["battery_charges"] == 1
+    bat = env.structured_infos["uav_0"]["battery"]  # the nested view says the same
+    assert bat["charging"] and bat["charges"] == 1 and bat["energy"] == pytest.approx(expected)
     assert obs["uav_0"][-1] == pytest.approx(expected / 60.0, abs=1e-6)  # energy fraction
 
 
@@ -127,9 +129,11 @@ def test_a_robot_that_runs_out_leaves_the_team_and_the_others_go_on(policy):
             assert env.agents == ["uav_0", "uav_1"]
         elif died is not None:
             assert set(obs) == {"uav_0", "uav_1"} and not any(term.values())
-            other = infos["uav_0"]["others"]["uav_2"]
+            other = env.structured_infos["uav_0"]["others"]["uav_2"]
             np.testing.assert_array_equal(other["position"], ABSENT_POSITION)
             np.testing.assert_array_equal(other["control_points"], bezier.hold(ABSENT_POSITION))
+            np.testing.assert_array_equal(infos["uav_0"]["others_position"][1], ABSENT_POSITION)
+            assert infos["uav_0"]["battery_present_uav_2"] == 0
             o = obs["uav_0"]
             m = env.n_pois
             assert not o[9 + 3 * m + 15:9 + 3 * m + 30].any()  # uav_2's block: zeros
@@ -138,6 +142,7 @@ def test_a_robot_that_runs_out_leaves_the_team_and_the_others_go_on(policy):
     assert steps == env.scenario.n_steps  # the others' rollout ran to the end
     assert env.world.battery.summary()["depleted"] == [2]
     assert sum(env.world.safety.stats.violations.values()) >= 1  # its fall below the reserve
+    assert infos["uav_0"]["safety_total_violations_energy"] >= 1  # in the arrays view too
     if policy == "nmpc":
         assert problems == {a: (id(p.problem), id(getattr(p.problem, "solver", None)))
                             for a, p in team.policies.items()}  # not rebuilt
@@ -186,7 +191,8 @@ def test_observations_without_an_energy_section_keep_their_layout(name):
     for a in env.possible_agents:
         assert env.observation_space(a).shape == (9 + 3 * m + 15 * (n - 1),)
         assert obs[a].shape == env.observation_space(a).shape
-        assert "battery" not in infos[a]
+        assert not [k for k in infos[a] if "battery" in k or k.endswith("_energy")]
+        assert "battery" not in env.structured_infos[a]
     assert env.world.battery is None
 
 
