@@ -34,6 +34,17 @@ def _pair(name: str, steps: int, seed: int = 3):
     return envs, out
 
 
+def _battery_keys(st: dict, names: list[str]) -> set[str]:
+    """With batteries (heatmon_env.energy_env): ``battery`` flattened, and the kind
+    ``energy`` in the safety entries."""
+    if "battery" not in st:
+        return set()
+    bat = {f"battery_{k}" for k in st["battery"] if k != "present"}
+    bat |= {f"battery_present_{n}" for n in names}
+    return bat | {f"safety_{k}_energy" for k in ("cbf_min", "min_distance", "violations",
+                                                 "total_min_distance", "total_violations")}
+
+
 def _check_same(arr: dict, st: dict, agent: str, names: list[str]) -> None:
     for key in ("t", "position", "velocity", "theta", "xi", "xi_error", "poi_xy",
                 "control_points", "cost"):
@@ -78,9 +89,12 @@ def test_arrays_hold_the_structured_infos_with_fixed_shapes(name):
             arr = arr_infos[a]
             # a key the structured view has beyond AgentInfo's is passed through as it is
             extra = {k for k in st_infos[a] if k not in STRUCTURED}
-            assert set(arr) == KEYS | extra
+            assert set(arr) == KEYS | extra | _battery_keys(st_infos[a], names)
             for k in extra:
                 np.testing.assert_array_equal(arr[k], st_infos[a][k], err_msg=k)
+            for k, v in st_infos[a].get("battery", {}).items():
+                if k != "present":
+                    np.testing.assert_array_equal(arr[f"battery_{k}"], v, err_msg=k)
             for key, val in arr.items():
                 assert isinstance(val, np.ndarray) and val.dtype.kind in "if", key
                 assert (val.shape, val.dtype) == (first[a][key].shape, first[a][key].dtype), key
