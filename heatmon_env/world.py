@@ -102,7 +102,8 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
     return ca.Function("heat_period_packed", [z], [ca.vertcat(xi, cost)])
 
 
-def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None) -> ca.Function:
+def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
+                   sym: type = ca.SX) -> ca.Function:
     """One physics step of a team of UAVs as a CasADi function.
 
     The reference (1) from Bernstein weights, the tracker (27), the safety filter
@@ -117,14 +118,15 @@ def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None) ->
         and with a safety layer also ``[found, solve, changed, h]`` of
         :meth:`SafetyFilter.symbolic_filter`; ``w`` holds the Bernstein weights of
         ``p^d, p_dot^d, p_ddot^d`` at the step's instant, control point i of robot j is
-        ``control_points[3 i:3 i + 3, j]``.
+        ``control_points[3 i:3 i + 3, j]``. ``sym=casadi.MX`` builds it from MX symbols
+        (for a ``safety`` whose ``symbolic_filter`` takes MX).
     """
     n = team.n
     use_safety = safety is not None and safety.n_var > 0
-    p = ca.SX.sym("p", 3, n)
-    v = ca.SX.sym("v", 3, n)
-    cps = ca.SX.sym("cp", 12, n)
-    wb = ca.SX.sym("w", 12)  # Bernstein weights of p, p_dot, p_ddot at this instant
+    p = sym.sym("p", 3, n)
+    v = sym.sym("v", 3, n)
+    cps = sym.sym("cp", 12, n)
+    wb = sym.sym("w", 12)  # Bernstein weights of p, p_dot, p_ddot at this instant
     c = [cps[3 * i:3 * i + 3, :] for i in range(4)]  # control point i of every robot, (3, n)
     p_d = sum(wb[i] * c[i] for i in range(4))  # (1)
     v_d = sum(wb[4 + i] * c[i] for i in range(4))
@@ -149,7 +151,8 @@ def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None) ->
 def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
                      safety: SafetyFilter | None = None,
                      heat: ca.Function | None = None,
-                     monitor: Monitor | None = None) -> ca.Function:
+                     monitor: Monitor | None = None,
+                     step: ca.Function | None = None) -> ca.Function:
     """One whole control period of a team of UAVs, fused into one function.
 
     :func:`build_uav_step` ``n_sub`` times at the instants ``k dt`` of the reference
@@ -166,11 +169,15 @@ def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
         h_min (n_cbf)]`` (``found`` is 0 when some physics step needs OSQP), with ``z =
         [xi0 (m), p (3 n), v (3 n), control_points (12 n), poi (2, m), gains (6, m),
         h (m)]``; ``p``, ``v`` and ``control_points`` in the row-major order of arrays
-        (n, 3) and (n, 4, 3).
+        (n, 3) and (n, 4, 3). Given ``step`` (the signature of :func:`build_uav_step`),
+        the period calls it in place of :func:`build_uav_step` and stays an MX function
+        (conditional calls inside it stay conditional); otherwise it is expanded to SX.
     """
     n = team.n
     use_safety = safety is not None and safety.n_var > 0
-    step = build_uav_step(team, dt, safety if use_safety else None)
+    expand = step is None
+    if step is None:
+        step = build_uav_step(team, dt, safety if use_safety else None)
     if heat is None:
         heat = build_heat_integrator(m, n, n_sub, dt)
     z = ca.MX.sym("z", m + 18 * n + 9 * m)
@@ -204,7 +211,8 @@ def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
     if use_safety:
         out += [found, solves, changed, h_min]
     # expanded to one SX function: cheap to build, faster to evaluate than the MX graph
-    return ca.Function("uav_period", [z], [ca.vertcat(*out)]).expand()
+    f = ca.Function("uav_period", [z], [ca.vertcat(*out)])
+    return f.expand() if expand else f
 
 
 def reference_weights(n_sub: int, dt: float, horizon: float) -> tuple[F, F, F]:

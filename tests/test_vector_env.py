@@ -12,7 +12,10 @@ import heatmon_env
 from heatmon_env.heat import heat_rate
 from heatmon_env.scenario import ScenarioError, list_configs, load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
+from heatmon_env.compiled import find_compiler
 from heatmon_env.vector.barriers import BatchBarriers
+from heatmon_env.vector.compiled_period import MappedPeriod
+from heatmon_env.world import World
 
 REFUSED = {"three_uav_consensus"}  # communication other than the ideal ground station
 
@@ -29,11 +32,12 @@ CONFIGS = [c for c in list_configs() if _with_safety(c) and c not in REFUSED]
 
 
 def _compare(config: str, mode: str, n_copies: int = 2, steps: int = 200, seed: int = 10,
-             duration: float = 5.0) -> BatchHeatMonitoringEnv:
+             duration: float = 5.0, backend: str = "auto") -> BatchHeatMonitoringEnv:
     """Run both envs with the same seeds and actions; assert equal trajectories.
 
     ``duration`` 5 s = 100 periods: the 200 steps cross one automatic reset."""
-    venv = BatchHeatMonitoringEnv(config, n_copies, action_mode=mode, duration=duration)
+    venv = BatchHeatMonitoringEnv(config, n_copies, action_mode=mode, duration=duration,
+                                  backend=backend)
     venv.seed(seed)
     obs = venv.reset()
     n = venv.n_agents
@@ -107,11 +111,23 @@ def test_random_pois_differ_per_copy_and_follow_the_seed():
         np.testing.assert_array_equal(w.xi0[e], pz.world.xi0)
 
 
-def test_scalar_path_taken_and_counted(monkeypatch):
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_scalar_path_taken_and_counted(monkeypatch, backend):
     """Copies whose QP the batch cannot certify are redone by the scalar world: the
     trajectory stays the PettingZoo env's, and the periods are counted."""
+    if backend == "compiled" and find_compiler() is None:
+        pytest.skip("no C compiler")
     orig = BatchBarriers.filter
     calls = {"n": 0}
+    w = World(load_scenario("three_uav_kd1"))
+    found_at = w.m + 1 + 6 * w.n + 2 * len(w.monitor.kinds)  # `found` of the period's output
+    orig_call = MappedPeriod.__call__
+
+    def flaky_call(self):
+        orig_call(self)
+        calls["n"] += 1
+        if calls["n"] % 3 == 0:
+            self.out[-1, found_at] = 0.0  # pretend the last copy needs OSQP
 
     def flaky(self, p, v, u_nom):
         u, found, solve, changed, h = orig(self, p, v, u_nom)
@@ -122,7 +138,9 @@ def test_scalar_path_taken_and_counted(monkeypatch):
         return u, found, solve, changed, h
 
     monkeypatch.setattr(BatchBarriers, "filter", flaky)
-    venv = _compare("three_uav_kd1", "bezier", steps=40)
+    monkeypatch.setattr(MappedPeriod, "__call__", flaky_call)
+    venv = _compare("three_uav_kd1", "bezier", steps=40, backend=backend)
+    assert venv.world.backend == backend
     assert venv.world.scalar_periods > 0
     assert venv.world.batch_periods + venv.world.scalar_periods == 2 * 40
 

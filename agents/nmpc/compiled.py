@@ -1,6 +1,7 @@
 """Compiling generated C into the on-disk cache, and the NLP's compiled functions.
 
-:func:`compile_library` compiles C sources once with the system C compiler into
+:func:`compile_library` (:mod:`heatmon_env.compiled`) compiles C sources once with the
+system C compiler into
 ``$HEATMON_CACHE/nmpc`` (default ``~/.cache/heatmon/nmpc``), keyed by the hash of the
 sources, the flags and the CasADi version, so an unchanged problem loads its cached
 library. :func:`nlp_library` generates the derivative sweep of
@@ -12,12 +13,8 @@ warning is issued and the same functions run interpreted in CasADi's virtual mac
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
-import resource
-import shutil
-import subprocess
 import tempfile
 import time
 import warnings
@@ -26,12 +23,15 @@ from pathlib import Path
 
 import casadi as ca
 
+from heatmon_env.compiled import cache_root, find_compiler, run_compiler
+from heatmon_env.compiled import compile_library as _compile
+
 from .derivatives import nlp_functions
 from .formulation import Formulation
 from .structure import ProblemStructure
 
 __all__ = ["NLPFunctions", "cache_dir", "compile_library", "daqp_paths", "find_compiler",
-           "nlp_library"]
+           "nlp_library", "run_compiler"]
 
 _log = logging.getLogger(__name__)
 
@@ -42,36 +42,7 @@ FUNCTIONS = ("fg", "f", "g", "jac_fg", "grad_f", "jac_g", "hess_lag", "hess_lag_
 
 def cache_dir() -> Path:
     """Where compiled problems are kept: ``$HEATMON_CACHE/nmpc`` (default ``~/.cache/heatmon``)."""
-    return Path(os.environ.get("HEATMON_CACHE", Path.home() / ".cache" / "heatmon")) / "nmpc"
-
-
-def find_compiler() -> str | None:
-    """The C compiler: ``$CC``, else ``gcc`` or ``cc`` on the ``PATH``; None if there is none."""
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    if cc is None or (os.sep in cc and not os.access(cc, os.X_OK)):
-        return None
-    return cc
-
-
-def run_compiler(cmd: list[str], cwd: str | Path, timeout: float) -> None:
-    """Run a compiler command in ``cwd`` (never the process's own working directory).
-
-    Raises
-    ------
-    RuntimeError
-        The compiler failed (its last error lines) or took longer than ``timeout`` s (it is
-        killed with its children).
-    """
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)
-    try:
-        _, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, 9)  # the compiler and its children
-        proc.wait()
-        raise RuntimeError(f"{cmd[0]} took longer than {timeout} s") from None
-    if proc.returncode != 0:
-        raise RuntimeError(f"{cmd[0]} failed: {err.decode(errors='replace')[-300:]}")
+    return cache_root() / "nmpc"
 
 
 def daqp_paths() -> tuple[Path, Path] | None:
@@ -84,7 +55,8 @@ def daqp_paths() -> tuple[Path, Path] | None:
 def compile_library(name: str, sources: dict[str, str], flags: list[str],
                     libs: list[str] | None = None, opt: str | None = None,
                     stats: dict[str, float] | None = None) -> Path:
-    """Compile ``sources`` (file name -> C text) into a cached shared library.
+    """Compile ``sources`` (file name -> C text) into a cached shared library in
+    :func:`cache_dir` (:func:`heatmon_env.compiled.compile_library`).
 
     Parameters
     ----------
@@ -116,38 +88,7 @@ def compile_library(name: str, sources: dict[str, str], flags: list[str],
     if cc is None:
         raise RuntimeError("no C compiler ($CC, gcc or cc on PATH)")
     opt = opt or os.environ.get("HEATMON_NMPC_OPT", "-O2")
-    libs = list(libs or []) + ["-lm"]
-    timeout = float(os.environ.get("HEATMON_JIT_TIMEOUT", "900"))
-    h = hashlib.sha1()
-    for key in sorted(sources):
-        h.update(key.encode() + b"\0" + sources[key].encode() + b"\0")
-    h.update(" ".join([opt, *flags, *libs, ca.__version__]).encode())
-    digest = h.hexdigest()[:16]
-    cache = cache_dir()
-    lib = cache / f"{name}_{digest}.so"
-    if stats is not None:
-        stats["compile_cpu_s"] = 0.0
-    if lib.exists():
-        _log.debug("nmpc: loading the cached %s", lib)
-        return lib
-    cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="heatmon_nmpc_") as tmp:
-        for key, text in sources.items():
-            Path(tmp, key).write_text(text)
-        size = sum(len(t) for t in sources.values()) / 1e6
-        _log.info("nmpc: compiling %s (%s, %.2f MB of C)", lib.name, opt, size)
-        cmd = [cc, opt, "-fPIC", "-shared", *flags, *sorted(sources), *libs, "-o", "out.so"]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        run_compiler(cmd, tmp, timeout)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if stats is not None:
-            stats["compile_cpu_s"] = (after.ru_utime + after.ru_stime
-                                      - before.ru_utime - before.ru_stime)
-        # copied next to its final name, then renamed: a reader never sees half a file
-        part = cache / f".{name}_{digest}.{os.getpid()}.so"
-        shutil.copyfile(Path(tmp, "out.so"), part)
-        os.replace(part, lib)
-    return lib
+    return _compile(name, sources, flags, cache_dir(), cc, opt, libs, stats)
 
 
 def _rest_at_o1(src: str) -> str:

@@ -4,6 +4,8 @@
   (the same equations from their one-source definitions; a scalar ``World`` for what the
   batch cannot take, counted);
 * :mod:`.barriers`: the safety QP's rows and exact per-robot solutions in batch;
+* :mod:`.compiled_period`: the world's fused period compiled to C and mapped over the
+  copies (the default backend when a C compiler is available);
 * :mod:`.env`: :class:`BatchHeatMonitoringEnv`, per copy the PettingZoo env, in arrays;
 * :mod:`.sb3`: stable-baselines3's ``VecEnv`` over it (imported on use: the ``rl`` extra).
 

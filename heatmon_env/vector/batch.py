@@ -9,6 +9,12 @@ of each physics step, the trapezoidal cost), written with the one-source definit
 :func:`heatmon_env.heat.heat_rise`, ``heat_decrement``, ``sigma``, ``rk4_step`` and
 :class:`heatmon_env.safety.monitor.Monitor` take leading batch axes as they are.
 
+Two backends run the batch path of a team of UAVs, with the same results: ``"compiled"``
+(the default when a C compiler is available) evaluates the world's fused period compiled
+to C over all copies in one call (:mod:`.compiled_period`); ``"numpy"`` the equations
+above on arrays. Without a compiler the batch falls back to numpy, logs it once and
+records why (:attr:`BatchWorld.fallback`).
+
 The scalar path: a copy the batch cannot take -- a team with UGVs (every period), or a
 period in which some robot's QP part has no certified exact solution (OSQP decides, or the
 robot brakes) -- is advanced by one scalar :class:`World` loaded with that copy's state,
@@ -29,6 +35,9 @@ from ..robots import double_integrator, saturate, uav_tracking_law
 from ..scenario import Scenario, resolve_pois
 from ..world import World, reference_weights
 from .barriers import BatchBarriers
+from .compiled_period import MappedPeriod, compiled_period
+
+BACKENDS = ("auto", "compiled", "numpy")
 
 __all__ = ["BatchWorld"]
 
@@ -45,6 +54,11 @@ class BatchWorld:
     scenario : Scenario
     n_copies : int
         B.
+    backend : {"auto", "compiled", "numpy"}
+        How the batch path runs: ``"auto"`` compiled when a C compiler is available, else
+        numpy (logged, :attr:`fallback`); ``"compiled"`` raises without one.
+    threads : int
+        Threads of the compiled backend's map over the copies (1: one after the other).
 
     Attributes
     ----------
@@ -56,11 +70,18 @@ class BatchWorld:
     control_points : ndarray, shape (B, N, 4, 3)
     steps : ndarray of int, shape (B,)
         Control periods since each copy's reset.
+    backend : str
+        The backend in use: ``"compiled"``, ``"numpy"``, or ``"scalar"`` (teams with UGVs).
+    fallback : str or None
+        Why ``"auto"`` fell back to numpy (None when it did not).
     """
 
-    def __init__(self, scenario: Scenario, n_copies: int) -> None:
+    def __init__(self, scenario: Scenario, n_copies: int, backend: str = "auto",
+                 threads: int = 1) -> None:
         if n_copies < 1:
             raise ValueError(f"n_copies: must be >= 1, got {n_copies}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
         self.scenario = scenario
         self.B = int(n_copies)
         self.scalar = World(scenario)  # the scalar path, loaded with one copy at a time
@@ -96,6 +117,22 @@ class BatchWorld:
         #: periods advanced by the scalar path (and by the batch path), since construction
         self.scalar_periods = 0
         self.batch_periods = 0
+        #: physics steps of a copy in which the compiled backend solved a QP (the numpy one
+        #: counts the robot-steps solved in ``barriers.batch_solves``)
+        self.compiled_solves = 0
+        self.fallback: str | None = None
+        self._mapped: MappedPeriod | None = None
+        self.backend = "scalar" if not self.batch_ok else "numpy"
+        if self.batch_ok and backend != "numpy":
+            fn, why = compiled_period(self.scalar)
+            if fn is not None:
+                self._mapped = MappedPeriod(fn, B, threads)
+                self.backend = "compiled"
+            elif backend == "compiled":
+                raise RuntimeError(f"backend 'compiled': {why}")
+            else:
+                self.fallback = why
+                log.warning("batched env: %s; running the numpy backend", why)
 
     # ------------------------------------------------------------------ reset
     def reset(self, copies: NDArray[np.int64], rngs: list[np.random.Generator]) -> None:
@@ -121,6 +158,12 @@ class BatchWorld:
             self.min_distance[kd][copies] = d.min()
         self.interventions[copies] = 0
         self.qp_failures[copies] = 0
+        if self._mapped is not None:  # the episode's POIs, gains and weights
+            m = self.m
+            tail = self._mapped.z[:, m + 18 * self.n:]
+            tail[copies, :2 * m] = self.poi_xy[copies].reshape(-1, 2 * m)
+            tail[copies, 2 * m:8 * m] = self.gains[copies].transpose(0, 2, 1).reshape(-1, 6 * m)
+            tail[copies, 8 * m:] = self.h_weights
 
     # ------------------------------------------------------------------ step
     def step(self, control_points: F) -> dict[str, object]:
@@ -140,7 +183,9 @@ class BatchWorld:
         if cp.shape != (self.B, self.n, 4, 3):
             raise ValueError(f"control_points: expected shape {(self.B, self.n, 4, 3)},"
                              f" got {cp.shape}")
-        if self.batch_ok:
+        if self._mapped is not None:
+            res, redo = self._period_compiled(cp)
+        elif self.batch_ok:
             res, redo = self._period(cp)
         else:
             res, redo = self._empty(), np.arange(self.B)
@@ -195,6 +240,36 @@ class BatchWorld:
         # the copies left to the scalar path keep their state before the period
         self.p[found], self.v[found], self.xi[found] = p[found], v[found], xi[found]
         res["cost"] = cost
+        return res, np.flatnonzero(~found)
+
+    def _period_compiled(self, cp: F) -> tuple[dict[str, object], NDArray[np.int64]]:
+        """The batch path by the compiled period, all copies in one call."""
+        B, m, n = self.B, self.m, self.n
+        f = self._mapped
+        z = f.z
+        z[:, :m] = self.xi
+        z[:, m:m + 3 * n] = self.p.reshape(B, -1)
+        z[:, m + 3 * n:m + 6 * n] = self.v.reshape(B, -1)
+        z[:, m + 6 * n:m + 18 * n] = cp.reshape(B, -1)
+        f()
+        out = f.out
+        res = self._empty()
+        res["cost"] = out[:, m].copy()
+        o = m + 1 + 6 * n
+        for kd in self.monitor.kinds:
+            res["min_distance"][kd] = out[:, o].copy()
+            res["violations"][kd] = np.rint(out[:, o + 1]).astype(int)
+            o += 2
+        found = np.ones(B, bool)
+        if self.use_safety:
+            found = out[:, o] > 0.5
+            robots = self.scalar.safety.robots
+            res["interventions"][:, robots] = np.rint(out[:, o + 2:o + 2 + len(robots)])
+            self.compiled_solves += int(np.rint(out[found, o + 1]).sum())
+        # the copies left to the scalar path keep their state before the period
+        self.xi[found] = out[found, :m]
+        self.p[found] = out[found, m + 1:m + 1 + 3 * n].reshape(-1, n, 3)
+        self.v[found] = out[found, m + 1 + 3 * n:m + 1 + 6 * n].reshape(-1, n, 3)
         return res, np.flatnonzero(~found)
 
     def _heats(self, xi: F, pos: F) -> tuple[F, F]:

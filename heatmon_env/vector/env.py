@@ -39,6 +39,11 @@ class BatchHeatMonitoringEnv:
     action_mode : {"bezier", "velocity"}
         The PettingZoo env's; every agent must have the same action space.
     overrides : mapping, optional
+    backend : {"auto", "compiled", "numpy"}
+        How :class:`BatchWorld` runs the batch (``"auto"``: compiled to C when a compiler
+        is available, else numpy; the same results).
+    threads : int
+        Threads of the compiled backend.
     **field_overrides
         Scenario fields to replace, as for :func:`heatmon_env.parallel_env`.
 
@@ -52,7 +57,8 @@ class BatchHeatMonitoringEnv:
     """
 
     def __init__(self, config: Config, n_copies: int, action_mode: str = "bezier",
-                 overrides: Mapping[str, Any] | None = None, **field_overrides: Any) -> None:
+                 overrides: Mapping[str, Any] | None = None, *, backend: str = "auto",
+                 threads: int = 1, **field_overrides: Any) -> None:
         self.template = HeatMonitoringEnv(config, action_mode=action_mode, overrides=overrides,
                                           **field_overrides)
         pz = self.template
@@ -68,7 +74,7 @@ class BatchHeatMonitoringEnv:
             if pz.action_space(ag) != self.action_space:
                 raise ValueError(f"action_mode {action_mode!r}: the agents' action spaces"
                                  " differ; one set of parameters needs one space")
-        self.world = BatchWorld(self.scenario, n_copies)
+        self.world = BatchWorld(self.scenario, n_copies, backend, threads)
         self.n_copies, self.n_agents = self.world.B, self.world.n
         self.num_slots = self.n_copies * self.n_agents
         self._plus, self._minus = pz._obs_plus, pz._obs_minus
