@@ -10,9 +10,9 @@ nominal violates one of its rows, where the world's expanded period evaluates ev
 candidate of every robot always. Same expressions, so a period's result is the world's.
 
 :func:`compiled_period` generates its C (CasADi's code generator), compiles it with
-``-O2`` into ``$HEATMON_CACHE/vector`` (:func:`heatmon_env.compiled.compile_library`,
-keyed by the hash of the source: a scenario of the same structure loads its cached
-library) and loads it; :class:`MappedPeriod` maps it over the B copies (one call per
+``-O2 -fno-semantic-interposition`` into ``$HEATMON_CACHE/vector``
+(:func:`heatmon_env.compiled.compile_library`, keyed by the hash of the source: a
+scenario of the same structure loads its cached library) and loads it; :class:`MappedPeriod` maps it over the B copies (one call per
 period, copy ``e`` in column ``e``). Without a C compiler, or if compiling fails,
 :func:`compiled_period` returns the reason and the batch runs its numpy path
 (:class:`heatmon_env.vector.BatchWorld` logs it once and records it).
@@ -138,8 +138,10 @@ def compiled_period(world: World, opt: str = "-O2") -> tuple[ca.Function | None,
             gen = ca.CodeGenerator("batch_period.c", {"with_header": False})
             gen.add(fn)
             src = Path(gen.generate(str(tmp) + os.sep)).read_text()
-        lib = compile_library("batch_period", {"batch_period.c": src}, [],
-                              cache_root() / "vector", cc, opt)
+        # calls of the generated helpers (casadi_sq, casadi_fmin, ...) bound inside the
+        # library, so they inline: the same arithmetic, ~13 % less time
+        lib = compile_library("batch_period", {"batch_period.c": src},
+                              ["-fno-semantic-interposition"], cache_root() / "vector", cc, opt)
         return ca.external(fn.name(), str(lib)), None
     except Exception as err:  # noqa: BLE001  (compile error, timeout: the numpy path)
         return None, f"compiling the period failed ({err})"
