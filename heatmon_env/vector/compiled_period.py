@@ -12,8 +12,9 @@ candidate of every robot always. Same expressions, so a period's result is the w
 :func:`compiled_period` generates its C (CasADi's code generator), compiles it with
 ``-O2 -fno-semantic-interposition`` into ``$HEATMON_CACHE/vector``
 (:func:`heatmon_env.compiled.compile_library`, keyed by the hash of the source: a
-scenario of the same structure loads its cached library) and loads it; :class:`MappedPeriod` maps it over the B copies (one call per
-period, copy ``e`` in column ``e``). Without a C compiler, or if compiling fails,
+scenario of the same structure loads its cached library) and loads it;
+:class:`MappedPeriod` maps it over the B copies (one call per period, copy ``e`` in
+column ``e``). Without a C compiler, or if compiling fails,
 :func:`compiled_period` returns the reason and the batch runs its numpy path
 (:class:`heatmon_env.vector.BatchWorld` logs it once and records it).
 """
