@@ -157,8 +157,18 @@ def profile_batch(config: str, n_copies: int, seconds: float, top: int = 15) -> 
     _run(env, seconds, {"steps": 0, "wall": 0.0, "cpu": 0.0})
     prof.disable()
     s = io.StringIO()
-    pstats.Stats(prof, stream=s).sort_stats("tottime").print_stats(top)
-    out = {"backend": env.env.world.backend, "cprofile": s.getvalue()}
+    st = pstats.Stats(prof, stream=s)
+    st.sort_stats("tottime").print_stats(top)
+    text = s.getvalue()
+    for prefix in (str(Path(__file__).resolve().parent.parent) + os.sep, sys.prefix + os.sep):
+        text = text.replace(prefix, "")  # paths relative to the checkout / environment
+    total = st.total_tt
+    share = {}  # cumulative share of the run per function of the batch
+    for (file, _, name), (_, _, _, cum, _) in st.stats.items():
+        if file.endswith(("batch.py", "env.py")) and name in (
+                "_period_compiled", "_period", "_scalar_period", "observe", "_control_points"):
+            share[name] = share.get(name, 0.0) + cum / total
+    out = {"backend": env.env.world.backend, "cprofile": text, "cumulative_share": share}
     w = env.env.world
     if w.backend == "compiled":
         c0 = time.process_time()
