@@ -3,6 +3,7 @@ C compiler the batch falls back to numpy, says so and still gives the same traje
 
 from __future__ import annotations
 
+import copy
 import logging
 import subprocess
 
@@ -104,3 +105,17 @@ def test_compiled_period_is_cached(monkeypatch):
     monkeypatch.setattr(subprocess, "Popen", no_compile)
     again = BatchHeatMonitoringEnv("single_uav", 5, backend="compiled")
     assert first.world.backend == again.world.backend == "compiled"
+
+
+@needs_cc
+def test_copied_compiled_batch_continues_the_same():
+    """A deep copy (pickling) of a compiled batch keeps its inputs bound to its own call."""
+    venv, _ = _run("single_uav", "compiled", 5, n_copies=2)
+    twin = copy.deepcopy(venv)
+    acts = np.full((venv.num_slots, venv.action_space.shape[0]), 0.3, np.float32)
+    for _ in range(3):
+        venv.step(acts)
+        twin.step(acts)
+    np.testing.assert_array_equal(twin.world.p, venv.world.p)
+    np.testing.assert_array_equal(twin.world.xi, venv.world.xi)
+    assert not np.shares_memory(twin.world._mapped.z, venv.world._mapped.z)

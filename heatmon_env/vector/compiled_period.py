@@ -171,6 +171,10 @@ class MappedPeriod:
     def __init__(self, fn: ca.Function, n_copies: int, threads: int = 1) -> None:
         if threads < 1:
             raise ValueError(f"threads: must be >= 1, got {threads}")
+        self._setup(fn, n_copies, threads)
+
+    def _setup(self, fn: ca.Function, n_copies: int, threads: int) -> None:
+        self._spec = (fn, n_copies, threads)
         mapped = fn.map(n_copies, "thread", threads) if threads > 1 else fn.map(n_copies)
         self._f = BufferedFunction(mapped)
         # column-major (nz, B) is row-major (B, nz): copy e's input is row e
@@ -179,3 +183,11 @@ class MappedPeriod:
 
     def __call__(self) -> None:
         self._f()
+
+    def __getstate__(self) -> dict:
+        return {"spec": self._spec, "z": self.z.copy(), "out": self.out.copy()}
+
+    def __setstate__(self, state: dict) -> None:  # the views bound to the new buffers
+        self._setup(*state["spec"])
+        self.z[:] = state["z"]
+        self.out[:] = state["out"]
