@@ -221,9 +221,10 @@ class BufferedFunction:
     evaluation costs the function's own instructions and well under a microsecond of
     call overhead (a plain ``f(x)`` call from Python costs tens of microseconds of
     argument conversion). Write the inputs into :attr:`args`, call, read :attr:`res`.
-    The CasADi virtual machine evaluates it (compiling the generated C was measured:
-    minutes of compile time for a fused period with the safety filter, and no clear gain
-    per call on this machine, so it is not offered).
+    The CasADi virtual machine evaluates it (the world's expanded period with the safety
+    filter compiled at ``-O2`` measured 35 s of compile time for 2.2x less time per call;
+    the batched env compiles a conditional variant of it,
+    :mod:`heatmon_env.vector.compiled_period`).
 
     Parameters
     ----------
