@@ -29,7 +29,7 @@ def _run(config: str, backend: str, steps: int, n_copies: int = 3, seed: int = 4
     trace = []
     for _ in range(steps):
         acts = rng.uniform(sp.low, sp.high, size=(venv.num_slots, sp.shape[0]))
-        obs, rew, done, _ = venv.step(acts.astype(np.float32))
+        obs, _, done, _ = venv.step(acts.astype(np.float32))
         trace.append((w.p.copy(), w.v.copy(), w.xi.copy(), venv.last_cost.copy(), obs, done,
                       {kd: c.copy() for kd, c in venv.last_violations.items()},
                       {kd: d.copy() for kd, d in venv.last_min_distance.items()},

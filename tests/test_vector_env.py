@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import heatmon_env
+from heatmon_env.compiled import find_compiler
 from heatmon_env.heat import heat_rate
 from heatmon_env.scenario import ScenarioError, list_configs, load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
-from heatmon_env.compiled import find_compiler
 from heatmon_env.vector.barriers import BatchBarriers
 from heatmon_env.vector.compiled_period import MappedPeriod
 from heatmon_env.world import World

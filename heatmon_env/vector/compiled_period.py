@@ -21,14 +21,11 @@ column ``e``). Without a C compiler, or if compiling fails,
 
 from __future__ import annotations
 
-import logging
 import os
 import tempfile
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
-from numpy.typing import NDArray
 
 from ..compiled import cache_root, compile_library, find_compiler
 from ..robots import BufferedFunction
@@ -36,11 +33,6 @@ from ..safety import SafetyFilter
 from ..world import World, build_uav_period, build_uav_step
 
 __all__ = ["ConditionalFilter", "MappedPeriod", "compiled_period", "period_function"]
-
-log = logging.getLogger(__name__)
-
-F = NDArray[np.float64]
-
 
 class ConditionalFilter:
     """:meth:`heatmon_env.safety.SafetyFilter.symbolic_filter` for MX, each robot's exact
@@ -94,7 +86,8 @@ class ConditionalFilter:
 
 def period_function(world: World) -> ca.Function:
     """The world's fused period (same input ``z`` and output as ``World._period``) with
-    the conditional step of :func:`conditional_step` (teams of UAVs).
+    each robot's exact QP part a conditional call (:class:`ConditionalFilter`; teams of
+    UAVs).
 
     Returns
     -------
