@@ -5,7 +5,8 @@ Run: ``.venv/bin/python bench/vector_env.py [--configs ...] [--copies 1 64 256 1
 
 For each packaged config (safety layer on, as shipped) the envs take the same kind of
 random Bezier actions (uniform in the action space, drawn before the clock starts): the
-PettingZoo env (``heatmon_env.parallel_env``, dict actions, one copy) and the batched env
+PettingZoo env (``heatmon_env.parallel_env``, dict actions, one copy; its default array infos,
+and also with ``info_mode="structured"``) and the batched env
 (``heatmon_env.vector.BatchHeatMonitoringEnv``, B copies) with each backend: ``numpy``,
 ``compiled`` (the period compiled to C, copies one after the other) and ``compiled`` with
 2 threads. One env-step is one control period of one copy (the N agents of a copy act in
@@ -46,8 +47,8 @@ BACKENDS = (("numpy", 1), ("compiled", 1), ("compiled", 2))
 
 
 class _PettingZoo:
-    def __init__(self, config: str, seed: int = 0) -> None:
-        self.env = env = heatmon_env.parallel_env(config)
+    def __init__(self, config: str, seed: int = 0, info_mode: str = "arrays") -> None:
+        self.env = env = heatmon_env.parallel_env(config, info_mode=info_mode)
         env.reset(seed=seed)
         self.agents = list(env.possible_agents)
         sp = env.action_space(self.agents[0])
@@ -97,7 +98,8 @@ def _run(env, seconds: float, clock: dict) -> None:
 def measure(config: str, n_copies: int, seconds: float, rounds: int) -> list[dict]:
     """One row per backend: env-steps/s by wall and CPU time, the PettingZoo env's of the
     same rounds, ratios, scalar-path periods."""
-    envs = {"pettingzoo": _PettingZoo(config)}
+    envs = {"pettingzoo": _PettingZoo(config),
+            "pettingzoo_structured": _PettingZoo(config, info_mode="structured")}
     for backend, threads in BACKENDS:
         if backend == "compiled" and find_compiler() is None:
             continue
@@ -108,6 +110,8 @@ def measure(config: str, n_copies: int, seconds: float, rounds: int) -> list[dic
             _run(env, seconds / rounds, clocks[k])
     pz = clocks.pop("pettingzoo")
     pz_wall, pz_cpu = pz["steps"] / pz["wall"], pz["steps"] / pz["cpu"]
+    pzs = clocks.pop("pettingzoo_structured")
+    pzs_wall = pzs["steps"] / pzs["wall"]
     rows = []
     for k, c in clocks.items():
         w = envs[k].env.world
@@ -118,6 +122,8 @@ def measure(config: str, n_copies: int, seconds: float, rounds: int) -> list[dic
                      "pettingzoo_env_steps_per_s": pz_wall,
                      "pettingzoo_env_steps_per_cpu_s": pz_cpu,
                      "ratio": wall / pz_wall, "ratio_cpu": cpu / pz_cpu,
+                     "pettingzoo_structured_env_steps_per_s": pzs_wall,
+                     "ratio_structured": wall / pzs_wall,
                      "scalar_periods": w.scalar_periods,
                      "periods": w.scalar_periods + w.batch_periods})
     return rows
