@@ -9,7 +9,9 @@ SB3), wrapped in ``VecNormalize``. Outputs in ``--out DIR``: ``model.zip``,
 ``train_config.json`` (everything needed to rebuild the env and the action map, plus the
 measured throughput). TensorBoard logs (``tb/``), checkpoints (``checkpoints/``) and the
 evaluation callback's best model and log (``eval/``) go to ``--log-dir`` (default DIR);
-``learning_curve.png`` in DIR plots the evaluation returns against the env steps.
+``learning_curve.png`` in DIR plots the evaluations' heat cost against the env steps, with
+the costs of reference controllers (NMPC, PTF, hover) on the same seeds as horizontal lines
+(:mod:`agents.rl.evaluation`).
 
 Rewards: the env's reward reaches SB3 unchanged (``VecMonitor`` logs episode returns of
 it). With ``--norm-reward`` (default) ``VecNormalize`` divides the reward seen by the
@@ -22,16 +24,24 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from heatmon_env.scenario import Scenario, load_scenario
 
+from .evaluation import (
+    DEFAULT_REFERENCES,
+    EVALUATIONS,
+    heat_cost_eval_callback,
+    learning_curve,
+    reference_costs,
+    write_references,
+)
 from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
 
-__all__ = ["ALGOS", "train"]
+__all__ = ["ALGOS", "learning_curve", "train"]
 
 ALGOS = ("ppo", "sac")
 
@@ -139,6 +149,8 @@ def train(
     action_hold: int = 1,
     net_arch: list[int] | None = None,
     norm_obs: bool = True,
+    references: Sequence[str] | None = DEFAULT_REFERENCES,
+    reference_kwargs: dict[str, dict[str, Any]] | None = None,
 ) -> Path:
     """Train a shared-parameter policy and save it to ``out``.
 
@@ -168,8 +180,11 @@ def train(
     n_steps, batch_size : int, optional
         PPO rollout length per slot (default ``2048 // slots``, at least 64) and minibatch
         size (default 256 for PPO, 256 for SAC).
-    eval_freq, n_eval_episodes, checkpoint_freq : int
+    eval_freq, checkpoint_freq : int
         In env steps over all slots.
+    n_eval_episodes : int
+        Episodes of each evaluation: copies of the evaluation env, seeded
+        ``seed + 10_000 + e`` at every evaluation (the same episodes each time).
     torch_threads : int
         ``torch.set_num_threads`` while learning (1 on a shared machine); the process's
         setting is restored afterwards.
@@ -188,6 +203,12 @@ def train(
         Hidden layer sizes of the policy and value networks (SB3's default: [64, 64]).
     norm_obs : bool
         Standardise observations with running statistics (``VecNormalize``).
+    references : sequence of str or None
+        Policy specs whose heat cost on the evaluation episodes (same seeds, same episode
+        length) is measured once before training and drawn in ``learning_curve.png``
+        (default ``nmpc, ptf, hover``; None or empty: none, faster).
+    reference_kwargs : dict, optional
+        Constructor arguments per reference spec (e.g. ``{"ptf": {"beta": 4.0}}``).
 
     Returns
     -------
@@ -195,7 +216,7 @@ def train(
         ``out``.
     """
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     from .wrappers import ACTION_MODES, make_vec_env
@@ -218,20 +239,26 @@ def train(
     if subprocess is None:
         subprocess = n_envs > 1
 
+    n_eval = int(n_eval_episodes)
+    if n_eval < 1:
+        raise ValueError(f"n_eval_episodes: must be >= 1, got {n_eval_episodes}")
+    eval_seed = int(seed) + 10_000
+    eval_seeds = list(range(eval_seed, eval_seed + n_eval))
+    ref_costs = (reference_costs(scenario, eval_seeds, list(references), reference_kwargs,
+                                 progress=progress_bar) if references else {})
     if vector:
         from .batched import make_batched_vec_env
 
         venv = make_batched_vec_env(scenario, n_envs, action_mode, action_hold)
-        eval_env = make_batched_vec_env(scenario, 1, action_mode, action_hold)
+        eval_env = make_batched_vec_env(scenario, n_eval, action_mode, action_hold)
     else:
         venv = make_vec_env(scenario, n_envs=n_envs, action_mode=action_mode,
                             subprocess=subprocess)
-        eval_env = make_vec_env(scenario, n_envs=1, action_mode=action_mode)
+        eval_env = make_vec_env(scenario, n_envs=n_eval, action_mode=action_mode)
     venv = VecNormalize(venv, norm_obs=norm_obs, norm_reward=norm_reward, clip_obs=10.0,
                         gamma=gamma)
     eval_env = VecNormalize(eval_env, norm_obs=norm_obs, norm_reward=False, training=False,
                             clip_obs=10.0, gamma=gamma)
-    eval_env.seed(seed + 10_000)
     slots = venv.num_envs
     n_agents = len(scenario.agent_names)
 
@@ -258,10 +285,9 @@ def train(
                 CheckpointCallback(save_freq=max(1, int(checkpoint_freq) // slots),
                                    save_path=str(log_dir / "checkpoints"), name_prefix=algo,
                                    save_vecnormalize=True),
-                EvalCallback(eval_env, n_eval_episodes=int(n_eval_episodes),
-                             eval_freq=max(1, int(eval_freq) // slots), deterministic=True,
-                             best_model_save_path=str(log_dir / "eval"),
-                             log_path=str(log_dir / "eval"), verbose=0),
+                heat_cost_eval_callback(eval_env, eval_seed, max(1, int(eval_freq)),
+                                        scenario.n_steps // int(action_hold), n_agents,
+                                        scenario.reward_scale, log_dir / "eval"),
             ]
             if progress_bar:
                 callbacks.append(_progress_callback(int(timesteps)))
@@ -307,39 +333,14 @@ def train(
         "timesteps_updated": int(limiter.completed) if limiter is not None
         and model.num_timesteps < int(timesteps) else int(model.num_timesteps),
         "wall_time_s": wall,
+        "eval_seeds": eval_seeds,
+        "references": {k: {"mean": float(sum(v) / len(v)), "costs": v}
+                       for k, v in ref_costs.items()},
         "env_steps_per_s": model.num_timesteps / wall,
     }
     par.close()
     (out / "train_config.json").write_text(json.dumps(meta, indent=2))
-    learning_curve(log_dir / "eval" / "evaluations.npz", out / "learning_curve.png")
+    if ref_costs:
+        write_references(out / "references.json", eval_seeds, ref_costs, scenario.duration)
+    learning_curve(log_dir / "eval" / EVALUATIONS, out / "learning_curve.png", ref_costs)
     return out
-
-
-def learning_curve(evaluations: str | Path, path: str | Path) -> Path | None:
-    """Plot the evaluation callback's returns (mean and spread over its episodes) against
-    the env steps; None (and nothing written) when there is no evaluation yet."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    evaluations = Path(evaluations)
-    if not evaluations.exists():
-        return None
-    with np.load(evaluations) as d:
-        steps, res = d["timesteps"], d["results"]
-    if steps.size == 0:
-        return None
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    mean, lo, hi = res.mean(axis=1), res.min(axis=1), res.max(axis=1)
-    ax.plot(steps, mean, marker="o", label="evaluation return (deterministic)")
-    ax.fill_between(steps, lo, hi, alpha=0.25, label="min .. max over episodes")
-    ax.set_xlabel("env steps (all slots)")
-    ax.set_ylabel("episode return")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)

@@ -8,6 +8,7 @@ Layout of the file (every key optional except ``scenario``)::
     controllers:                          # levels of the controller factor
       - nmpc                              # a policy spec, or
       - {name: ptf, policy: ptf, kwargs: {...}, kwargs_file: ptf_tuned.yaml}
+      - {name: learned, policy: "learned:models/ppo_M{M}"}   # {M}: one model per M level
     M: [5, 7, 9]                          # levels of the number of POIs
     replicates: 30                        # paired scenarios per M level
     duration: 150.0                       # T of every run [s] (default: the scenario's)
@@ -134,7 +135,8 @@ class ControllerSpec(_Strict):
         Level name in the results (``nmpc``, ``ptf``, ``learned``...); default: the spec's
         name before ``:``.
     policy : str
-        Spec for :func:`agents.base.make_policy` (``nmpc``, ``ptf``, ``learned:PATH``...).
+        Spec for :func:`agents.base.make_policy` (``nmpc``, ``ptf``, ``learned:PATH``...);
+        ``{M}`` in it is replaced by each run's number of POIs (:meth:`policy_for`).
     kwargs : dict
         Keyword arguments of the policy constructor (e.g. the tuned PTF gains).
     kwargs_file : str or None
@@ -182,6 +184,14 @@ class ControllerSpec(_Strict):
             loaded = data["kwargs"] if isinstance(data.get("kwargs"), dict) else data
             self.kwargs = {**loaded, **self.kwargs}
         return self
+
+    def policy_for(self, m: int) -> str:
+        """The spec of the runs with ``M = m``: ``{M}`` in ``policy`` replaced by ``m``.
+
+        A learned policy sees a fixed number of POIs, so a campaign over several M levels
+        names one model per level: ``learned:models/ppo_campaign_M{M}``.
+        """
+        return self.policy.replace("{M}", str(int(m)))
 
     def as_dict(self) -> dict[str, Any]:
         """``name, policy, kwargs`` (the file the kwargs came from is not part of a run)."""

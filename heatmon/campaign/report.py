@@ -84,6 +84,27 @@ def _safety_note(df: pd.DataFrame, design: dict[str, Any]) -> tuple[str, int]:
             len(bad))
 
 
+def _pair_tables(df: pd.DataFrame, metrics: list[str], alpha: float, nmpc: str | None,
+                 ptf: str | None, anova: pd.DataFrame, effects: pd.DataFrame,
+                 ks: pd.DataFrame) -> tuple[pd.DataFrame, ...]:
+    """(runs, ANOVA, simple main effects, KS) of the NMPC and PTF levels alone; the full
+    tables when those are the only levels (or one is missing)."""
+    import pandas as pd
+
+    ctrl = df["controller"].astype(str)
+    if nmpc is None or ptf is None or set(ctrl.unique()) <= {nmpc, ptf}:
+        return df, anova, effects, ks
+    pair = df[ctrl.isin([nmpc, ptf])].copy()
+    if hasattr(pair["controller"], "cat"):
+        pair["controller"] = pair["controller"].cat.remove_unused_categories()
+    enough = pair["M"].nunique() > 1 and len(pair) > pair.groupby(
+        ["controller", "M"], observed=True).ngroups
+    pair_anova = anova_table(pair, metrics) if enough else pd.DataFrame()
+    pair_effects = pd.concat([simple_main_effects(pair, m, alpha=alpha) for m in metrics],
+                             ignore_index=True)
+    return pair, pair_anova, pair_effects, ks[ks["controller"].astype(str).isin([nmpc, ptf])]
+
+
 def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[str, Any]:
     """Statistics, figures and report of a campaign folder.
 
@@ -130,9 +151,15 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
     effects = pd.concat([simple_main_effects(df, m, alpha=alpha) for m in metrics],
                         ignore_index=True)
     n_name, p_name = controller_names(df)  # nmpc / ptf, or the first of each policy
-    findings = paper_findings(df, effects, alpha=alpha, nmpc=n_name or "nmpc",
+    # the paper's claims compare the NMPC with the PTF: with further levels (a learned
+    # policy) they are checked on those two levels' runs alone (their own ANOVA and Holm
+    # family), so adding a level does not change them
+    pair_df, pair_anova, pair_effects, pair_ks = _pair_tables(
+        df, metrics, alpha, n_name, p_name, anova, effects, ks)
+    findings = paper_findings(pair_df, pair_effects, alpha=alpha, nmpc=n_name or "nmpc",
                               ptf=p_name or "ptf")
-    claims = claims_table(df, anova, effects, ks, alpha=alpha)
+    claims = claims_table(pair_df, pair_anova, pair_effects, pair_ks, alpha=alpha,
+                          nmpc=n_name, ptf=p_name)
     claims_line = claims_summary(claims)
     solver = df.groupby(["controller", "M"], observed=True).agg(
         runs=("run_id", "count"), solve_ms_mean=("solve_time_mean", lambda s: 1e3 * s.mean()),
@@ -172,6 +199,10 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
                f" {alpha}" + (": failing " + ", ".join(
                    f"{r.controller}/M={r.M}/{r.metric}" for r in ks_fail.itertuples())
                    if len(ks_fail) else "."))
+    others = sorted(set(map(str, df["controller"].unique())) - {n_name, p_name})
+    pair_note = (f" Checked on the {n_name} and {p_name} runs alone (their own ANOVA and"
+                 f" Holm family; the other levels, {', '.join(others)}, are in the tables"
+                 " above)." if others and pair_df is not df else "")
     sections = [
         ("Design", header, None),
         ("Safety", safety_note, None),
@@ -184,9 +215,9 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
           " levels within each controller (Welch t-test)."), effects),
         ("Sec. VII findings checked",
          ("Paper: NMPC lower V than PTF at M = 7 and 9, T_o equal or better; V similar at"
-          " M = 5 by tuning."), findings),
+          " M = 5 by tuning." + pair_note), findings),
         ("Claims of the paper, side by side",
-         (claims_line + " Each statement of Sec. VII and of the abstract with the paper's"
+         (claims_line + pair_note + " Each statement of Sec. VII and of the abstract with the paper's"
           " figure and this campaign's (heatmon.campaign.claims: pairwise results"
           f" Holm-corrected, alpha = {alpha}; 'the same' is no significant difference; A is"
           " the smoothness, time-mean ||a_xy||)."), claims),

@@ -244,7 +244,7 @@ def build_tasks(design: CampaignDesign, out: str | Path | None = None,
             for c in design.controllers:
                 rid = run_id(c.name, m, r)
                 fields = {
-                    "run_id": rid, "controller": c.name, "policy": c.policy,
+                    "run_id": rid, "controller": c.name, "policy": c.policy_for(m),
                     "policy_kwargs": copy.deepcopy(c.kwargs), "M": m, "replicate": r,
                     "seed": seed, "duration": design.duration, "radius": design.radius,
                     "scenario": copy.deepcopy(scenario), "simulate": design.simulate,

@@ -21,6 +21,14 @@ def _parse_override(text: str) -> tuple[str, Any]:
     return key, yaml.safe_load(val)
 
 
+def _specs(text: str) -> list[str]:
+    specs = [s.strip() for s in text.split(",") if s.strip()]
+    if not specs:
+        raise SystemExit("heatmon train: error: --references: give policy specs, e.g."
+                         " nmpc,ptf,hover (or --no-references)")
+    return specs
+
+
 def _run(args: argparse.Namespace) -> int:
     out = train(args.config, args.algo, args.timesteps, args.seed, args.out, n_envs=args.n_envs,
                 duration=args.duration, action_mode=args.action_mode, log_dir=args.log_dir,
@@ -29,7 +37,9 @@ def _run(args: argparse.Namespace) -> int:
                 gamma=args.gamma, time_limit=None if args.time_limit is None
                 else 60.0 * args.time_limit,
                 overrides=dict(args.set or []), vector=args.vector,
-                action_hold=args.action_hold, net_arch=args.net_arch, norm_obs=args.norm_obs)
+                action_hold=args.action_hold, net_arch=args.net_arch, norm_obs=args.norm_obs,
+                n_eval_episodes=args.eval_episodes,
+                references=None if args.no_references else _specs(args.references))
     meta = json.loads((out / "train_config.json").read_text())
     print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
           f"{meta['env_steps_per_s']:.0f} env steps/s)")
@@ -65,6 +75,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--time-limit", type=float, default=None, metavar="MIN",
                    help="stop after MIN minutes of wall time")
     p.add_argument("--eval-freq", type=int, default=50_000)
+    p.add_argument("--eval-episodes", type=int, default=2, metavar="N",
+                   help="held-out episodes per evaluation (seeds SEED+10000 ..)")
+    p.add_argument("--references", default="nmpc,ptf,hover", metavar="SPECS",
+                   help="controllers drawn as horizontal lines in learning_curve.png, measured"
+                        " on the evaluation seeds before training (default nmpc,ptf,hover)")
+    p.add_argument("--no-references", action="store_true",
+                   help="no reference lines (skips their rollouts)")
     p.add_argument("--checkpoint-freq", type=int, default=100_000)
     p.add_argument("--set", type=_parse_override, action="append", metavar="KEY=VALUE",
                    help="scenario override, e.g. --set pois.random.count=7")
