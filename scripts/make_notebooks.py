@@ -122,15 +122,45 @@ for png in sorted(out.glob("*.png")):
     ],
     "04_train_rl.ipynb": [
         ("md", "# Training a learned policy\n\nPPO (stable-baselines3) on the single-UAV "
-               "random-POI scenario, trained against the environment's reward, then compared "
-               "with PTF on held-out seeds."),
+               "random-POI scenario, trained against the environment's reward on the batched "
+               "env (`heatmon_env.vector_env`: B copies of the scenario in numpy arrays, one "
+               "slot per agent per copy), then compared with PTF on held-out seeds."),
         ("code", SETUP),
-        ("code", '''from agents.rl.train import train
+        ("md", "## The batched env\n\nAn SB3 `VecEnv`: `seed(s)` then `reset()` gives copy "
+               "`e` the episode of `reset(seed=s + e)`; a copy whose episode ends resets "
+               "itself. `agents.rl.batched` adds normalised actions in $[-1, 1]$ and an "
+               "optional action hold (one decision per K control periods)."),
+        ("code", '''from agents.rl.batched import make_batched_vec_env
+
+venv = make_batched_vec_env("campaign_scenario", 8, action_mode="velocity", action_hold=5,
+                            monitor=False, duration=10.0)
+venv.seed(0)
+obs = venv.reset()
+obs, rewards, dones, infos = venv.step(np.zeros((venv.num_envs, 3), np.float32))
+print(venv.num_envs, "slots, observation", obs.shape[1:], "action", venv.action_space)
+print("reward of one decision (5 periods) per copy:", np.round(rewards, 2))
+venv.close()'''),
+        ("md", "## Training\n\n`train` runs PPO on that env (`vector=True`, the default). "
+               "Every evaluation plays the deterministic policy on the same held-out episodes "
+               "(seeds `seed + 10000`, ...); their heat cost $\\int \\xi^T H \\xi\\, dt$ "
+               "(the return divided by $-$`reward_scale`) is drawn against the env steps in "
+               "`learning_curve.png`, with the NMPC's, the PTF's and hovering's cost on the "
+               "same episodes as horizontal lines (measured once, before training)."),
+        ("code", '''import json
+
+from IPython.display import Image, display
+from agents.rl.train import train
 
 model_dir = train("configs/campaign_scenario.yaml", algo="ppo",
-                  timesteps=2048 if FAST else 200_000, seed=0, out="runs/notebook_ppo",
-                  n_envs=1 if FAST else 2, duration=10.0 if FAST else 60.0)
-print("saved", model_dir)'''),
+                  timesteps=2048 if FAST else 400_000, seed=0, out="runs/notebook_ppo",
+                  n_envs=8 if FAST else 64, action_hold=5, n_steps=64 if FAST else 32,
+                  batch_size=256, eval_freq=1024 if FAST else 50_000, n_eval_episodes=2,
+                  duration=10.0 if FAST else 60.0, progress_bar=not FAST)
+meta = json.loads((model_dir / "train_config.json").read_text())
+print("saved", model_dir, f"({meta['timesteps']} steps, {meta['env_steps_per_s']:.0f} steps/s)")
+for name, ref in meta["references"].items():
+    print(f"reference {name}: heat cost {ref['mean']:.4g} on seeds {meta['eval_seeds']}")
+display(Image(filename=str(model_dir / "learning_curve.png")))'''),
         ("code", '''from heatmon.rollout import simulate
 
 rows = []
@@ -139,9 +169,9 @@ for seed in (100, 101) if FAST else range(100, 110):
         traj = simulate("configs/campaign_scenario.yaml", policy, duration=5.0 if FAST else 60.0,
                         seed=seed)
         m = traj.metrics()
-        rows.append((policy.split(":")[0], seed, m.T_f, m.T_n, m.T_o, m.V))
+        rows.append((policy.split(":")[0], seed, m.T_f, m.T_n, m.T_o, m.V, np.sum(traj.cost)))
 for r in rows:
-    print("%-8s seed %d  T_f %.2f  T_n %.3f  T_o %.3f  V %.3f" % r)'''),
+    print("%-8s seed %d  T_f %.2f  T_n %.3f  T_o %.3f  V %.3f  heat cost %.4g" % r)'''),
     ],
 }
 

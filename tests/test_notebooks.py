@@ -23,7 +23,8 @@ EXPECTED = {
     "01_quickstart": (["agents: ['uav_0']", "return ", "ptf: return", "nmpc: return"], 0),
     "02_reproduce_paper": (["single_uav: T_n = ", "three_uav_static: T_n = "], 2),
     "03_campaign_analysis": (["controller"], 1),
-    "04_train_rl": (["saved ", "learned  seed 100", "ptf      seed 100"], 0),
+    "04_train_rl": (["slots, observation", "saved ", "reference nmpc: heat cost",
+                     "learned  seed 100", "ptf      seed 100"], 1),
 }
 
 
