@@ -194,9 +194,13 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
     safety_note, n_unsafe = _safety_note(df, design)
     if n_unsafe:
         log.warning("campaign report: %d runs left the safe set (see report.md)", n_unsafe)
-    ks_fail = ks[~ks["normal"].astype(bool)]
-    ks_note = (f"{len(ks) - len(ks_fail)} of {len(ks)} cells pass the one-sample KS test at"
-               f" {alpha}" + (": failing " + ", ".join(
+    ks_tested = ks[ks["normal"].notna()]  # a cell of fewer than 3 runs is not tested
+    ks_fail = ks_tested[~ks_tested["normal"].astype(bool)]
+    untested = len(ks) - len(ks_tested)
+    ks_note = (f"{len(ks_tested) - len(ks_fail)} of {len(ks_tested)} cells pass the"
+               f" one-sample KS test at {alpha}"
+               + (f" ({untested} cells of fewer than 3 runs or constant not tested)"
+                  if untested else "") + (": failing " + ", ".join(
                    f"{r.controller}/M={r.M}/{r.metric}" for r in ks_fail.itertuples())
                    if len(ks_fail) else "."))
     others = sorted(set(map(str, df["controller"].unique())) - {n_name, p_name})
