@@ -162,3 +162,23 @@ def test_packaged_learned_campaign_design():
     assert design.controllers[1].as_dict() == ref.controllers[1].as_dict()
     assert design.scenario == ref.scenario and design.duration == ref.duration
     assert design.base_seed == ref.base_seed
+
+
+def test_reference_arguments_reach_the_reference_rollouts(tmp_path, capsys):
+    from agents.rl.evaluation import reference_costs
+    from heatmon_env.scenario import load_scenario
+
+    sc = load_scenario(CONFIG, duration=DURATION, **{"pois.random.count": 2})
+    got = reference_costs(sc, EVAL_SEEDS, ["ptf"], {"ptf": {"beta": 4.0}})
+    want = [float(np.sum(simulate(sc, "ptf", seed=s, policy_kwargs={"beta": 4.0})
+                         .cost)) for s in EVAL_SEEDS]
+    np.testing.assert_allclose(got["ptf"], want, rtol=1e-12)
+    default = reference_costs(sc, EVAL_SEEDS, ["ptf"])["ptf"]
+    assert not np.allclose(default, want)  # the arguments changed the runs
+    # a bad --reference-arg is told in one line before anything is trained
+    for arg, msg in (("beta=4", "expected POLICY.KEY=VALUE"),
+                     ("nmpc.k_v=1", "'nmpc' is not one of the references ['ptf']")):
+        assert main(["train", "--config", CONFIG, "--timesteps", "64", "--out",
+                     str(tmp_path / "x"), "--references", "ptf", "--reference-arg", arg]) == 2
+        assert msg in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -11,6 +11,8 @@ import yaml
 import agents.rl.train as _train
 from agents.rl.train import ALGOS, train
 
+from .common import UsageError, parse_pairs
+
 __all__ = ["register"]
 
 
@@ -24,12 +26,27 @@ def _parse_override(text: str) -> tuple[str, Any]:
 def _specs(text: str) -> list[str]:
     specs = [s.strip() for s in text.split(",") if s.strip()]
     if not specs:
-        raise SystemExit("heatmon train: error: --references: give policy specs, e.g."
-                         " nmpc,ptf,hover (or --no-references)")
+        raise UsageError("--references: give policy specs, e.g. nmpc,ptf,hover (or"
+                         " --no-references)")
     return specs
 
 
+def _reference_kwargs(items: list[str] | None, specs: list[str]) -> dict[str, dict[str, Any]]:
+    """``--reference-arg ptf.beta=4`` as ``{"ptf": {"beta": 4}}``."""
+    out: dict[str, dict[str, Any]] = {}
+    for key, val in parse_pairs(items, "--reference-arg").items():
+        pol, dot, name = key.partition(".")
+        if not dot or not name:
+            raise UsageError(f"--reference-arg: expected POLICY.KEY=VALUE, got {key!r}")
+        if pol not in specs:
+            raise UsageError(f"--reference-arg: {pol!r} is not one of the references {specs}")
+        out.setdefault(pol, {})[name] = val
+    return out
+
+
 def _run(args: argparse.Namespace) -> int:
+    refs = None if args.no_references else _specs(args.references)
+    ref_kwargs = _reference_kwargs(args.reference_arg, refs or [])
     out = train(args.config, args.algo, args.timesteps, args.seed, args.out, n_envs=args.n_envs,
                 duration=args.duration, action_mode=args.action_mode, log_dir=args.log_dir,
                 norm_reward=args.norm_reward, eval_freq=args.eval_freq,
@@ -39,7 +56,7 @@ def _run(args: argparse.Namespace) -> int:
                 overrides=dict(args.set or []), vector=args.vector,
                 action_hold=args.action_hold, net_arch=args.net_arch, norm_obs=args.norm_obs,
                 n_eval_episodes=args.eval_episodes,
-                references=None if args.no_references else _specs(args.references))
+                references=refs, reference_kwargs=ref_kwargs)
     meta = json.loads((out / "train_config.json").read_text())
     print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
           f"{meta['env_steps_per_s']:.0f} env steps/s)")
@@ -80,6 +97,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--references", default="nmpc,ptf,hover", metavar="SPECS",
                    help="controllers drawn as horizontal lines in learning_curve.png, measured"
                         " on the evaluation seeds before training (default nmpc,ptf,hover)")
+    p.add_argument("--reference-arg", action="append", metavar="POLICY.KEY=VALUE",
+                   help="constructor argument of a reference, e.g. ptf.beta=4; repeatable")
     p.add_argument("--no-references", action="store_true",
                    help="no reference lines (skips their rollouts)")
     p.add_argument("--checkpoint-freq", type=int, default=100_000)
