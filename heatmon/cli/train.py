@@ -60,6 +60,11 @@ def _run(args: argparse.Namespace) -> int:
     meta = json.loads((out / "train_config.json").read_text())
     print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
           f"{meta['env_steps_per_s']:.0f} env steps/s)")
+    if meta["references"]:
+        print(f"heat cost on the evaluation seeds {meta['eval_seeds']}: " + ", ".join(
+            f"{k} {v['mean']:.4g}" for k, v in meta["references"].items()))
+    if (out / "learning_curve.png").exists():
+        print(f"learning curve: {out / 'learning_curve.png'}")
     return 0
 
 
