@@ -408,7 +408,7 @@ def claims_table(df: pd.DataFrame, anova: pd.DataFrame, effects: pd.DataFrame,
 def claims_summary(claims: pd.DataFrame) -> str:
     """One line: how many claims hold, do not, and cannot be decided, naming the failing."""
     if claims is None or claims.empty:
-        return "Claims: no NMPC / PTF comparison in these results."
+        return "Claims: no NMPC / PTF comparison over two M levels or more in these results."
     h = claims["holds"]
     yes = int((h == True).sum())  # noqa: E712
     no_ids = list(claims.loc[h == False, "id"])  # noqa: E712

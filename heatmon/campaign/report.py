@@ -221,8 +221,8 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
          ("Paper: NMPC lower V than PTF at M = 7 and 9, T_o equal or better; V similar at"
           " M = 5 by tuning." + pair_note), findings),
         ("Claims of the paper, side by side",
-         (claims_line + pair_note + " Each statement of Sec. VII and of the abstract with the paper's"
-          " figure and this campaign's (heatmon.campaign.claims: pairwise results"
+         (claims_line + pair_note + " Each statement of Sec. VII and of the abstract with"
+          " the paper's figure and this campaign's (heatmon.campaign.claims: pairwise results"
           f" Holm-corrected, alpha = {alpha}; 'the same' is no significant difference; A is"
           " the smoothness, time-mean ||a_xy||)."), claims),
         ("Solver and safety statistics", None, solver),
