@@ -65,17 +65,22 @@ def test_learning_curve_references_are_the_rollouts_costs(models):
     assert (models / "m3" / "learning_curve.png").stat().st_size > 5000
 
 
-def test_evaluation_heat_cost_is_the_return_over_minus_reward_scale():
+@pytest.mark.parametrize("pipeline", ["batched", "supersuit"])
+def test_evaluation_heat_cost_is_the_return_over_minus_reward_scale(pipeline):
     """A zero velocity held every period is hover: the evaluation's cost from the scaled
-    return equals hover's rollout cost on the same seeds."""
+    return equals hover's rollout cost on the same seeds, on both training pipelines."""
     from agents.rl.batched import make_batched_vec_env
     from agents.rl.evaluation import evaluate_heat_cost
+    from agents.rl.wrappers import make_vec_env
 
-    venv = make_batched_vec_env(CONFIG, 2, "velocity", action_hold=4, monitor=False,
-                                duration=DURATION, reward_scale=0.01,
-                                **{"pois.random.count": 2})
+    over = {"duration": DURATION, "reward_scale": 0.01, "pois.random.count": 2}
+    if pipeline == "batched":
+        venv, hold = make_batched_vec_env(CONFIG, 2, "velocity", action_hold=4, **over), 4
+    else:
+        venv, hold = make_vec_env(CONFIG, 2, "velocity", **over), 1
     ret, cost = evaluate_heat_cost(lambda o: np.zeros((o.shape[0], 3), np.float32), venv,
-                                   EVAL_SEEDS[0], 40 // 4, 1, 0.01)
+                                   EVAL_SEEDS[0], 40 // hold, 1, 0.01)
+    venv.close()
     want = [_cost("hover", 2, s) for s in EVAL_SEEDS]
     np.testing.assert_allclose(cost, want, rtol=1e-5)
     np.testing.assert_allclose(ret, -0.01 * np.asarray(want), rtol=1e-5)
