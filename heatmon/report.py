@@ -13,6 +13,7 @@ from heatmon_env.metrics import CoverageMetrics
 
 from .plots import animate as make_gif
 from .plots import plot_rollout
+from .stalls import visit_counts
 from .trajectory import Trajectory, jsonable, trajectory_metrics
 
 __all__ = ["metrics_report", "write_run"]
@@ -58,6 +59,7 @@ def metrics_report(traj: Trajectory,
         "coverage_radius": m.radius,
         "T_f": m.T_f, "T_n": m.T_n, "T_o": m.T_o, "V": m.V, "A": m.A,
         "T_n_i": m.T_n_i, "T_f_max_i": m.T_f_max_i, "T_f_i": m.T_f_i,
+        "visits_i": visit_counts(traj, m.radius),  # entries into each POI's disc rho
         "V_robot": m.V_robot, "L_min": m.L_min, "T_min": m.T_min,
         "path_order": m.path_order,
         "cost_integral": float(np.sum(traj.cost)),

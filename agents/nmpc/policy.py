@@ -19,6 +19,7 @@ from heatmon_env.info import AgentInfo
 from heatmon_env.scenario import NMPCConfig
 
 from ..base import Policy, SolverStats, register_policy
+from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_speed
 from ..validation import validate_options
 from .calls import BufferedCall
 from .formulation import COST_TERMS, control_points
@@ -88,11 +89,16 @@ class NMPCPolicy(Policy):
         overriding the agent's
         scenario settings; ``solver_options`` (a dict of CasADi solver options,
         ``ipopt.*`` keys going to Ipopt) is merged into the scenario's.
+    deadlock : agents.deadlock.DeadlockConfig, mapping or bool, optional
+        Stall detection and escape (:mod:`agents.deadlock`): the escape scales the POI
+        weights of H the problem is given (parameters only, the problem is unchanged).
+        Default: detect and count (``stats().extra["deadlock"]``), change nothing.
     """
 
     action_mode = "bezier"
 
     def __init__(self, **options: Any) -> None:
+        self.deadlock = deadlock_config(options.pop("deadlock", None), "NMPCPolicy")
         validate_options(NMPCConfig, "NMPCPolicy", options)
         try:
             options_key(options.get("solver_options") or {})
@@ -133,6 +139,9 @@ class NMPCPolicy(Policy):
         self._p = np.zeros(form.n_p)
         self._p[sl["gains"]] = w.gains.T.ravel()  # column-major (6, m) reshape
         self._p[sl["h"]] = w.h_weights
+        self._h = w.h_weights.copy()
+        self._monitor: DeadlockMonitor = monitor_for(self.deadlock, env)
+        self._poi_w = np.ones(w.m)  # the deadlock escape's POI weights (agents.deadlock)
         self._p[sl["poi"]] = w.poi_xy.ravel()
         # views of the parameter buffer, filled in place by parameters()
         n_stage = 2 * st.n_f + 1
@@ -185,6 +194,7 @@ class NMPCPolicy(Policy):
         np.dot(self._acc_row, prev, out=p[sl["a0"]])  # (20)
         p[sl["theta0"]] = info.get("theta", 0.0)
         p[sl["xi0"]] = info["xi"]
+        np.multiply(self._h, self._poi_w, out=p[sl["h"]])  # H as the deadlock escape sees it
         p[sl["poi"]] = np.ravel(info["poi_xy"])
         if st.n_others:
             others = info["others"]
@@ -268,6 +278,9 @@ class NMPCPolicy(Policy):
         st = pr.structure
         t0 = time.perf_counter()
         c0 = time.thread_time()
+        self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
+                                           info["xi"], self._h, poi_xy=info["poi_xy"],
+                                           intent=planned_speed(info, st.horizon))
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0
@@ -324,6 +337,8 @@ class NMPCPolicy(Policy):
             "compiled": bool(self.problem.compiled) if self.problem else False,
             "derivatives": self.problem.structure.derivatives if self.problem else None,
             "rti_fallbacks": int(self.rti_fallbacks),
+            "deadlock": self._monitor.stats.as_dict() if self.problem else None,
+            "deadlock_detections": self._monitor.stats.detections if self.problem else 0,
             "success": [bool(s) for s in self._success],
             "cost_terms": {name: [None if t is None else float(t[i]) for t in self._terms]
                            for i, name in enumerate(COST_TERMS)},

@@ -7,6 +7,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from ..deadlock import DeadlockConfig
+
 __all__ = ["CAP_FACTOR", "PTFConfig"]
 
 # the NMPC bounds each planar component of a UAV's velocity by v_xy_max, so its largest
@@ -55,6 +57,15 @@ class PTFConfig(BaseModel):
     z_ref: float | None = Field(default=None, description="height to hold [m]")
     repulsion: float = Field(default=0.5, ge=0, description="k_rep, repulsion weight")
     repulsion_width: float = Field(default=0.5, gt=0, description="s_rep [m]")
+    deadlock: DeadlockConfig = Field(default_factory=DeadlockConfig,
+                                     description="stall detection and escape")
+
+    @field_validator("deadlock", mode="before")
+    @classmethod
+    def _deadlock(cls, v: Any) -> Any:
+        if isinstance(v, bool):  # True: escape, False: off
+            return {"mode": "escape" if v else "off"}
+        return {} if v is None else v
 
     @field_validator("width", mode="before")
     @classmethod

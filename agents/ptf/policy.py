@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from heatmon_env.info import AgentInfo
 
 from ..base import Policy, SolverStats, register_policy
+from ..deadlock import DeadlockMonitor, monitor_for, planned_speed
 from ..validation import validate_options
 from .config import PTFConfig
 
@@ -139,6 +140,7 @@ class PTFPolicy(Policy):
         self.z_ref = 0.0
         self._saturated = 0
         self._steps = 0
+        self._monitor: DeadlockMonitor | None = None
 
     # ------------------------------------------------------------------ episode
     def reset(self, env: HeatMonitoringEnv, agent: str, seed: int | None = None) -> None:
@@ -146,6 +148,7 @@ class PTFPolicy(Policy):
         base = env.unwrapped
         team = base.world.team
         j = base.possible_agents.index(agent)
+        self._horizon = float(base.scenario.horizon)
         c = self.config
         self.radius = base.scenario.coverage_radius if c.radius is None else c.radius
         self.v_max = c.cap(float(team.v_xy_max[j]), uav=bool(team.is_uav[j]))
@@ -158,6 +161,8 @@ class PTFPolicy(Policy):
         self._t_last = None
         self._saturated = 0
         self._steps = 0
+        self._h = base.world.h_weights.copy()
+        self._monitor = monitor_for(c.deadlock, env)
 
     # ------------------------------------------------------------------ field
     def _heat_rewards(self, xi: F) -> F:
@@ -203,12 +208,15 @@ class PTFPolicy(Policy):
             self.w = np.where(pos, w_inf + (self.w - w_inf) * np.exp(-b * dt), self.w + a * dt)
         return self.w
 
-    def potential(self, xy: F, poi_xy: F, others_xy: F | None = None) -> tuple[float, F]:
-        """``Phi`` and ``grad Phi`` at the planar point ``xy`` with the current rewards."""
+    def potential(self, xy: F, poi_xy: F, others_xy: F | None = None,
+                  weights: F | None = None) -> tuple[float, F]:
+        """``Phi`` and ``grad Phi`` at the planar point ``xy`` with the current rewards
+        (each scaled by ``weights`` when given)."""
         c = self.config
         s = np.broadcast_to(self.width, (poi_xy.shape[0],))
         d = xy[None, :] - poi_xy  # (M, 2)
-        g = self.w * np.exp(-np.sum(d * d, axis=1) / (2 * s**2))
+        w = self.w if weights is None else self.w * weights
+        g = w * np.exp(-np.sum(d * d, axis=1) / (2 * s**2))
         phi = float(np.sum(g))
         grad = -np.sum((g / s**2)[:, None] * d, axis=0)
         if others_xy is not None and len(others_xy) and c.repulsion > 0:
@@ -227,8 +235,10 @@ class PTFPolicy(Policy):
         others_xy = np.array(others).reshape(-1, 2)
         robots_xy = np.vstack([p[None, :2], others_xy])
         self.update_rewards(float(info["t"]), robots_xy, poi_xy, info["xi"])
-        _, grad = self.potential(p[:2], poi_xy, others_xy)
-        v_xy = self.config.k * grad
+        v_xy, weights = self._escape(info, p, poi_xy)
+        if v_xy is None:
+            _, grad = self.potential(p[:2], poi_xy, others_xy, weights)
+            v_xy = self.config.k * grad
         speed = float(np.linalg.norm(v_xy))
         if speed > self.v_max:  # saturate the norm, not the components
             v_xy *= self.v_max / speed
@@ -238,9 +248,32 @@ class PTFPolicy(Policy):
                             self.v_z_max))
         return np.array([v_xy[0], v_xy[1], v_z])
 
+    def _escape(self, info: AgentInfo, p: F, poi_xy: F) -> tuple[F | None, F | None]:
+        """The deadlock escape (:mod:`agents.deadlock`): a command, or the POI weights.
+
+        During an escape with a detour target the field is the target's RBF alone,
+        followed at the cap (its steepest-ascent direction, which reaches beyond the
+        RBF's width); otherwise the field's rewards are scaled by the monitor's weights
+        (all 1 outside an escape). The rewards themselves are unchanged.
+        """
+        if self._monitor is None or self.w is None:
+            return None, None
+        weights = self._monitor.update(float(info["t"]), p, info["velocity"], info["xi"],
+                                       self._h, priority=self.w, poi_xy=poi_xy,
+                                       intent=planned_speed(info, self._horizon))
+        g = self._monitor.target
+        if g is None:
+            return None, weights if self._monitor.escaping else None
+        d = poi_xy[g] - p[:2]
+        n = float(np.linalg.norm(d))
+        return (d * (self.v_max / n) if n > 0 else np.zeros(2)), None
+
     def stats(self) -> SolverStats:
-        """Steps; in ``extra`` the fraction of them with a saturated speed, final rewards."""
+        """Steps; in ``extra`` the fraction of them with a saturated speed, final rewards and
+        the deadlock monitor's counts (``deadlock``)."""
         return SolverStats(steps=self._steps, extra={
             "saturated_fraction": self._saturated / self._steps if self._steps else 0.0,
             "v_cap": self.v_max,
-            "rewards": [] if self.w is None else self.w.tolist()})
+            "rewards": [] if self.w is None else self.w.tolist(),
+            "deadlock": None if self._monitor is None else self._monitor.stats.as_dict(),
+            "deadlock_detections": 0 if self._monitor is None else self._monitor.stats.detections})

@@ -1,0 +1,177 @@
+"""Deadlock detection and escape (agents.deadlock) for the NMPC and the PTF."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.deadlock import (
+    DeadlockConfig,
+    DeadlockMonitor,
+    StallDetector,
+    deadlock_config,
+    reach_distances,
+)
+from agents.nmpc import NMPCPolicy
+from agents.ptf import PTFPolicy
+from heatmon.report import metrics_report
+from heatmon.rollout import simulate
+from heatmon.stalls import longest_stall, visit_counts
+from heatmon_env.scenario import load_scenario
+
+CENTER = "single_uav_nofly_center"
+DT = 0.05
+
+
+def _feed(det: StallDetector, duration: float, speed, cost, intent=math.inf) -> list[float]:
+    """Times at which ``det`` fires on samples every DT of ``speed(t)``, ``cost(t)``."""
+    fired = []
+    for k in range(round(duration / DT) + 1):
+        t = k * DT
+        if det.update(t, speed(t), cost(t), intent):
+            fired.append(round(t, 6))
+    return fired
+
+
+# ---------------------------------------------------------------------- detection
+def test_detector_fires_on_a_stall_with_rising_cost_once_per_window():
+    det = StallDetector(speed=0.05, window=3.0)
+    fired = _feed(det, 10.0, lambda t: 0.01, lambda t: 100.0 + 5.0 * t)
+    # the first window [0, 3] completes at t = 3; the detector then starts afresh at 3.05
+    assert fired == [3.0, 6.05, 9.1]
+    assert det.detections == 3
+
+
+def test_detector_ignores_moving_robots_falling_cost_and_short_stalls():
+    rising = lambda t: 100.0 + 5.0 * t  # noqa: E731
+    assert _feed(StallDetector(0.05, 3.0), 10.0, lambda t: 0.3, rising) == []
+    assert _feed(StallDetector(0.05, 3.0), 10.0, lambda t: 0.0, lambda t: 100.0 - t) == []
+    # slow for 2.9 s, then moving for 0.2 s, then slow again: each run is short
+    speed = lambda t: 0.3 if (t % 3.1) > 2.9 else 0.0  # noqa: E731
+    assert _feed(StallDetector(0.05, 3.0), 10.0, speed, rising) == []
+    # a rise below min_rise (5 % over the window here) is not a stall
+    assert _feed(StallDetector(0.05, 3.0, min_rise=0.2), 5.0, lambda t: 0.0, rising) == []
+    assert _feed(StallDetector(0.05, 3.0, min_rise=0.1), 5.0, lambda t: 0.0, rising) == [3.0]
+
+
+def test_detector_with_an_intent_speed_needs_the_controller_to_ask_for_motion():
+    det = StallDetector(0.05, 3.0, intent_speed=0.1)
+    rising = lambda t: 100.0 + 5.0 * t  # noqa: E731
+    assert _feed(det, 5.0, lambda t: 0.0, rising, intent=0.02) == []  # parked by choice
+    assert _feed(det, 5.0, lambda t: 0.0, rising, intent=0.35) == [3.0]  # blocked
+
+
+# ---------------------------------------------------------------------- geometry, escape
+def test_reach_distances_and_the_central_poi_is_unreachable():
+    sc = load_scenario(CENTER)
+    z = sc.no_fly_zones[0]
+    reach = reach_distances(sc.pois.positions, [z.center], [z.radius], (sc.area.lx, sc.area.ly))
+    assert reach[2] == pytest.approx(1.0, abs=1e-4)  # POI 3 at the zone's centre, d = 1 m
+    assert np.all(reach[[0, 1, 3, 4]] == 0.0)  # the others lie outside the zone
+    # no point of POI 3's coverage disc (rho = 0.5 m) is outside the zone: not reachable
+    assert reach[2] > sc.coverage_radius
+    # a POI 0.3 m from the centre of the zone: its nearest free point is 0.7 m away
+    assert reach_distances([[1.3, 0.0]], [[1.0, 0.0]], [1.0])[0] == pytest.approx(0.7, abs=1e-4)
+
+
+def test_escape_targets_the_hottest_coverable_poi_and_ends_on_arrival():
+    # zone of radius 1 at (0, 0) over POI 0; POIs 1 (cooler) and 2 (hotter) outside
+    pois = [[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]]
+    cfg = DeadlockConfig(mode="escape", window=1.0)
+    mon = DeadlockMonitor(cfg, pois, radius=0.5, zones=[((0.0, 0.0), 1.0)])
+    xi, h = np.array([20.0, 2.0, 5.0]), np.ones(3)
+    w = None
+    for k in range(round(1.0 / DT) + 1):  # stalled at the zone's edge, cost rising
+        w = mon.update(k * DT, [0.0, -1.05], [0.0, 0.0], xi * (1 + 0.01 * k), h, intent=0.3)
+    assert mon.stats.detections == 1 and mon.target == 2
+    assert mon.stats.events[0]["blocked"] == [0]
+    np.testing.assert_array_equal(w, [0.0, 0.0, 1.0])
+    w = mon.update(1.1, [0.0, 2.6], [0.0, 0.5], xi, h)  # within rho of the target
+    np.testing.assert_array_equal(w, [1.0, 1.0, 1.0])
+    assert not mon.escaping and mon.stats.escapes == 1
+
+
+def test_detect_mode_counts_without_changing_the_weights():
+    mon = DeadlockMonitor(DeadlockConfig(window=1.0), [[0.0, 0.0], [3.0, 0.0]], 0.5)
+    for k in range(41):
+        w = mon.update(k * DT, [1.5, 0.0], [0.0, 0.0], [1.0 + k, 1.0], np.ones(2))
+        assert np.all(w == 1.0)
+    assert mon.stats.detections == 1 and mon.stats.escapes == 0
+
+
+# ---------------------------------------------------------------------- settings
+@pytest.mark.parametrize("bad, field, says", [
+    ({"window": -1.0}, "deadlock.window", "greater than 0"),
+    ({"speed": float("nan")}, "deadlock.speed", "finite"),
+    ({"escape_weight": 1.0}, "deadlock.escape_weight", "less than 1"),
+    ({"min_rise": -0.1}, "deadlock.min_rise", "greater than or equal to 0"),
+    ({"mode": "on"}, "deadlock.mode", "'off', 'detect' or 'escape'"),
+    ({"windw": 3.0}, "deadlock.windw", "unknown option"),
+])
+def test_bad_settings_are_refused_in_one_line(bad, field, says):
+    for make in (NMPCPolicy, PTFPolicy):
+        with pytest.raises(ValueError) as err:
+            make(deadlock=bad)
+        msg = str(err.value)
+        assert "\n" not in msg and field in msg and says in msg, msg
+    with pytest.raises(ValueError, match="deadlock: must be a mapping"):
+        deadlock_config(3.0, "NMPCPolicy")
+    assert deadlock_config(True, "x").mode == "escape"
+    assert PTFPolicy(deadlock=False).config.deadlock.mode == "off"
+    assert math.isclose(NMPCPolicy().deadlock.window, 3.0)
+
+
+# ---------------------------------------------------------------------- closed loop
+def _check_escape(traj, cfg: DeadlockConfig) -> None:
+    sc = load_scenario(CENTER)
+    z = sc.no_fly_zones[0]
+    reach = reach_distances(traj.poi_xy, [z.center], [z.radius], (sc.area.lx, sc.area.ly))
+    reachable = reach <= traj.coverage_radius
+    assert reachable.tolist() == [True, True, False, True, True]
+    visits = np.array(visit_counts(traj))
+    assert np.all(visits[reachable] >= 2), visits  # every reachable POI, repeatedly
+    assert visits[2] == 0
+    assert int(np.sum(traj.violations["no_fly"])) == 0  # measured from true distances
+    # no stall outlasts its detection: the window, plus the time to speed up again
+    assert longest_stall(traj, cfg.speed)[0] <= cfg.window + 1.0
+    dl = traj.policy_stats["uav_0"].extra["deadlock"]
+    assert dl["detections"] >= 2 and dl["escapes"] == dl["detections"]
+    report = metrics_report(traj)
+    assert report["solver"]["uav_0"]["extra"]["deadlock"]["detections"] == dl["detections"]
+    assert report["visits_i"] == visits.tolist()
+
+
+@pytest.mark.slow
+def test_nmpc_escapes_the_central_no_fly_zone():
+    traj = simulate(CENTER, "nmpc", duration=150.0, policy_kwargs={"deadlock": True})
+    _check_escape(traj, DeadlockConfig(mode="escape"))
+
+
+def test_ptf_escapes_the_central_no_fly_zone():
+    traj = simulate(CENTER, "ptf", duration=150.0, policy_kwargs={"deadlock": True})
+    _check_escape(traj, DeadlockConfig(mode="escape"))
+
+
+@pytest.mark.slow
+def test_without_escape_the_nmpc_stalls_and_the_stall_is_counted():
+    traj = simulate(CENTER, "nmpc", duration=60.0)  # default mode: detect only
+    assert longest_stall(traj, 0.05)[0] > 40.0  # stands at the zone's edge
+    assert visit_counts(traj)[3:] == [0, 0]  # never reaches the far side
+    dl = traj.policy_stats["uav_0"].extra["deadlock"]
+    assert dl["mode"] == "detect" and dl["detections"] >= 10 and dl["escapes"] == 0
+
+
+@pytest.mark.slow
+def test_escape_changes_nothing_without_a_deadlock():
+    runs = {m: simulate("single_uav", "ptf", duration=150.0, policy_kwargs={"deadlock": m})
+            for m in (False, True)}
+    np.testing.assert_array_equal(runs[False].p, runs[True].p)
+    assert runs[True].policy_stats["uav_0"].extra["deadlock"]["detections"] == 0
+
+
+def test_detect_mode_leaves_the_nmpc_unchanged():
+    a = simulate("single_uav_nofly", "nmpc", duration=5.0, policy_kwargs={"deadlock": False})
+    b = simulate("single_uav_nofly", "nmpc", duration=5.0)
+    np.testing.assert_array_equal(a.p, b.p)
