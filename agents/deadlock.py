@@ -273,8 +273,7 @@ class DeadlockMonitor:
         c = self.config
         if c.mode == "off":
             return self.weights
-        if poi_xy is not None and np.shape(poi_xy) != self.poi_xy.shape or (
-                poi_xy is not None and not np.array_equal(poi_xy, self.poi_xy)):
+        if poi_xy is not None and not np.array_equal(poi_xy, self.poi_xy):
             self._set_pois(poi_xy)
             self._end()
         xi = np.asarray(xi, float)

@@ -93,6 +93,19 @@ def test_escape_targets_the_hottest_coverable_poi_and_ends_on_arrival():
     assert not mon.escaping and mon.stats.escapes == 1
 
 
+
+def test_new_pois_end_an_escape():
+    cfg = DeadlockConfig(mode="escape", window=1.0)
+    mon = DeadlockMonitor(cfg, [[0.0, 0.0], [3.0, 0.0]], 0.5, zones=[((0.0, 0.0), 1.0)])
+    for k in range(round(1.0 / DT) + 1):
+        mon.update(k * DT, [0.0, -1.05], [0.0, 0.0], [5.0 + k, 1.0], np.ones(2))
+    assert mon.escaping and mon.target == 1
+    w = mon.update(1.1, [0.0, -1.05], [0.0, 0.0], [5.0, 1.0, 1.0], np.ones(3),
+                   poi_xy=[[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])  # a POI appears
+    assert not mon.escaping and w.tolist() == [1.0, 1.0, 1.0]
+    assert mon.reach.tolist()[1:] == [0.0, 0.0]
+
+
 def test_detect_mode_counts_without_changing_the_weights():
     mon = DeadlockMonitor(DeadlockConfig(window=1.0), [[0.0, 0.0], [3.0, 0.0]], 0.5)
     for k in range(41):

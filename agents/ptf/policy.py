@@ -124,6 +124,10 @@ class PTFPolicy(Policy):
         k_rep, weight of the repulsion from the other robots (0: none).
     repulsion_width : float, default 0.5
         s_rep [m].
+    deadlock : agents.deadlock.DeadlockConfig, mapping or bool, default detect only
+        Stall detection and escape (:mod:`agents.deadlock`): during an escape with a
+        detour target the command heads for the target at the cap; otherwise the field's
+        rewards are scaled by the escape's POI weights. ``True``: escape, ``False``: off.
     """
 
     action_mode = "velocity"
@@ -258,8 +262,11 @@ class PTFPolicy(Policy):
         """
         if self._monitor is None or self.w is None:
             return None, None
-        weights = self._monitor.update(float(info["t"]), p, info["velocity"], info["xi"],
-                                       self._h, priority=self.w, poi_xy=poi_xy,
+        xi = np.asarray(info["xi"], float)
+        # H's weights for the stall's cost; unit ones for a POI set other than the scenario's
+        h = self._h if self._h.shape == xi.shape else np.ones(xi.shape)
+        weights = self._monitor.update(float(info["t"]), p, info["velocity"], xi,
+                                       h, priority=self.w, poi_xy=poi_xy,
                                        intent=planned_speed(info, self._horizon))
         g = self._monitor.target
         if g is None:
