@@ -91,6 +91,29 @@ class Battery:
         self.died_at = np.full(self.n, np.nan)  #: (N,) time of running out [s]
         self.newly_absent: list[int] = []  #: robots that ran out in the last period
 
+    @classmethod
+    def of(cls, scenario: Scenario, team: Team, safety=None) -> Battery | None:
+        """The team's batteries (None without an ``energy`` section), their energies and
+        presence shared with the safety filter's rows."""
+        if scenario.energy is None:
+            return None
+        b = cls(scenario, team)
+        if safety is not None:
+            safety.attach_battery(b.E, b.present)
+        return b
+
+    def reset_into(self, start: dict[str, F], stats) -> None:
+        """:meth:`reset`, then the start's margins into ``start`` and the summary into the
+        safety ``stats``."""
+        self.reset()
+        start["energy"] = self.margin()
+        stats.battery = self.summary()
+
+    def end_period(self, cp: F, stats) -> None:
+        """After a control period: absent robots' curves held, the summary into ``stats``."""
+        self.hold_absent(cp)
+        stats.battery = self.summary()
+
     def reset(self) -> None:
         """Every battery at its initial level, every robot present."""
         self.E[:] = self.initial

@@ -261,12 +261,9 @@ class World:
         self._heat = BufferedFunction(build_heat_integrator(self.m, self.n, self.n_sub, self.dt))
         # only UAVs: the whole period is one fused function (safety layer included; a
         # period in which some QP needs OSQP is repeated step by step), built on first use
-        self._fused = self.team.ugv.size == 0
         #: batteries (``energy:`` section, :mod:`heatmon_env.energy`): periods step by step
-        self.battery = Battery(scenario, self.team) if scenario.energy is not None else None
-        if self.battery is not None:
-            self._fused = False
-            self.safety.attach_battery(self.battery.E, self.battery.present)
+        self.battery = Battery.of(scenario, self.team, self.safety)
+        self._fused = self.team.ugv.size == 0 and self.battery is None
         self._period_fn: BufferedFunction | None = None
         self._tail = np.zeros(9 * self.m)
         self._b0, self._b1, self._b2 = reference_weights(self.n_sub, self.dt, self.horizon)
@@ -297,10 +294,8 @@ class World:
         self.safety.reset()
         st = self.safety.stats  # the start state is measured too
         start = self.monitor.measure(self.team.p)
-        if self.battery is not None:
-            self.battery.reset()
-            start["energy"] = self.battery.margin()
-            st.battery = self.battery.summary()
+        if self.battery is not None:  # the start's energy margins, measured too
+            self.battery.reset_into(start, st)
         st.violations = {kd: int(np.count_nonzero(self.monitor.violated(kd, d)))
                          for kd, d in start.items()}
         st.min_distance = {kd: float(d.min()) for kd, d in start.items()}
@@ -357,8 +352,7 @@ class World:
             res = self._step_loop(cp)
         st = self.safety.stats
         if self.battery is not None:
-            self.battery.hold_absent(cp)
-            st.battery = self.battery.summary()
+            self.battery.end_period(cp, st)
         for kd in res.violations:
             st.violations[kd] += res.violations[kd]
             st.min_distance[kd] = min(st.min_distance[kd], res.min_distance[kd])
