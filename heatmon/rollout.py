@@ -48,6 +48,8 @@ class _Log:
         self.cbf_min: dict[str, F] = {}
         self.min_distance: dict[str, F] = {}
         self.violations: dict[str, NDArray[np.int64]] = {}
+        self.poi_track = np.zeros((0, 0, 2))  # with POI events: (K, M_max, 2), (K, M_max)
+        self.poi_id = np.zeros((0, 0), np.int64)
         self.size = k
         self.count = 0
 
@@ -59,6 +61,11 @@ class _Log:
         self.v[k] = w.team.v
         self.p_ref[k] = p_ref
         self.xi[k] = w.xi
+        if w.schedule is not None:
+            if self.poi_id.size == 0:
+                self.poi_track = np.zeros((self.size, w.m, 2))
+                self.poi_id = np.full((self.size, w.m), -1, np.int64)
+            self.poi_track[k], self.poi_id[k] = w.poi_xy, w.poi_ids
         self.cost[k] = cost
         self.reward[k] = reward
         self.control_points[k] = w.control_points
@@ -175,6 +182,7 @@ def simulate(
             safety_totals=w.safety.stats.as_dict(), interrupted=interrupted, error=error,
             coverage_radius=float(sc.coverage_radius), control_dt=float(sc.control_dt),
             horizon=float(sc.horizon), scenario_config=sc.model_dump(mode="json"),
+            poi_track=log.poi_track[:k].copy(), poi_id=log.poi_id[:k].copy(),
         )
 
     bar = tqdm(total=sc.n_steps, disable=not progress, desc=f"{spec} {sc.name}", unit="step")

@@ -17,7 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.base import SolverStats
+from heatmon_env.events import identity_view
 from heatmon_env.metrics import CoverageMetrics, compute_metrics
+from heatmon_env.metrics_events import compute_lifetime_metrics
 
 __all__ = ["Trajectory", "jsonable", "trajectory_metrics"]
 
@@ -29,6 +31,7 @@ _PER_KIND = ("min_distance", "violations")
 _NOT_META = ("cbf_min", "cbf_robot", "cbf_other", *_PER_KIND)
 _ARRAYS = ("t", "p", "v", "p_ref", "xi", "cost", "reward", "poi_xy", "control_points",
            "interventions", "qp_failures")
+_EVENT_ARRAYS = ("poi_track", "poi_id")  # only with POI events: saved when not empty
 
 
 def jsonable(x: Any) -> Any:
@@ -66,7 +69,11 @@ class Trajectory:
     xi : (K, M) POI heats.
     cost : (K,) integral of ``xi^T H xi`` over the period ending at ``t_k`` (0 at ``t = 0``).
     reward : (K,) shared reward of the step ending at ``t_k`` (0 at ``t = 0``).
-    poi_xy : (M, 2) POI centres.
+    poi_xy : (M, 2) POI centres (with events: the slots' positions at the end).
+    poi_track, poi_id : with POI events only (else empty): (K, M_max, 2) the slots'
+        positions and (K, M_max) the POI id in each slot (-1 empty) at each sample; the
+        metrics then count each POI over its lifetime
+        (:mod:`heatmon_env.metrics_events`).
     control_points : (K, N, 4, 3) curve issued at ``t_k`` and tracked until ``t_{k+1}``
         (the last row repeats the last issued curve: none is issued at the end), so
         ``p_ref[k] = curve control_points[k - 1] at control_dt``.
@@ -120,6 +127,8 @@ class Trajectory:
     control_dt: float = 0.0
     horizon: float = 0.0
     scenario_config: dict[str, Any] = field(default_factory=dict)
+    poi_track: F = field(default_factory=lambda: np.zeros((0, 0, 2)))
+    poi_id: NDArray[np.int64] = field(default_factory=lambda: np.zeros((0, 0), np.int64))
 
     # ------------------------------------------------------------------ shapes
     @property
@@ -143,6 +152,8 @@ class Trajectory:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         data: dict[str, Any] = {k: np.asarray(getattr(self, k)) for k in _ARRAYS}
+        data.update({k: np.asarray(getattr(self, k)) for k in _EVENT_ARRAYS
+                     if np.asarray(getattr(self, k)).size})
         for kind, arr in self.cbf_min.items():
             data[f"cbf_min__{kind}"] = np.asarray(arr)
             data[f"cbf_robot__{kind}"] = np.asarray(self.cbf_robot.get(kind, []), dtype=np.int64)
@@ -151,7 +162,7 @@ class Trajectory:
             for kind, arr in getattr(self, prefix).items():
                 data[f"{prefix}__{kind}"] = np.asarray(arr)
         meta = {f.name: getattr(self, f.name) for f in fields(self)
-                if f.name not in _ARRAYS and f.name not in _NOT_META}
+                if f.name not in _ARRAYS + _EVENT_ARRAYS and f.name not in _NOT_META}
         meta["policy_stats"] = {a: st.as_dict() for a, st in self.policy_stats.items()}
         data["meta_json"] = np.array(json.dumps(jsonable(meta)))
         tmp = path.with_name(path.name + ".tmp.npz")
@@ -163,7 +174,7 @@ class Trajectory:
     def load(cls, path: str | Path) -> Trajectory:
         """Read a trajectory written by :meth:`save`."""
         with np.load(Path(path), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in _ARRAYS}
+            arrays = {k: z[k] for k in _ARRAYS + _EVENT_ARRAYS if k in z.files}
             cbf_min, cbf_robot, cbf_other = {}, {}, {}
             for key in z.files:
                 if key.startswith("cbf_min__"):
@@ -192,5 +203,9 @@ class Trajectory:
 def trajectory_metrics(traj: Trajectory, radius: float | None = None) -> CoverageMetrics:
     """Coverage metrics of a trajectory with the scenario's coverage radius by default."""
     rho = traj.coverage_radius if radius is None else radius
+    if traj.poi_id.size:  # POIs came and went: each over its lifetime
+        xy, alive = identity_view(traj.poi_track, traj.poi_id)
+        return compute_lifetime_metrics(traj.t, traj.p[:, :, :2], traj.v[:, :, :2], xy, alive,
+                                        rho)
     return compute_metrics(traj.t, traj.p[:, :, :2], traj.v[:, :, :2], traj.poi_xy, rho)
 

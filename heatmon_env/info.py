@@ -91,6 +91,9 @@ class AgentInfo(TypedDict):
     xi: F  #: (M,) the heats it acts on: the ground station's, or its own estimate (read-only)
     xi_error: F  #: (M,) ``xi`` minus the true heats, for evaluation only (zeros with a GCS)
     poi_xy: F  #: (M, 2) POI centres (read-only view)
+    #: (M,) bool, which POI slots hold a POI (read-only; all True without ``events``, where
+    #: M is M_max); an empty slot has heat 0 and costs nothing (:mod:`heatmon_env.events`)
+    poi_active: NDArray[np.bool_]
     control_points: F  #: (4, 3) own curve issued at the last period
     others: dict[str, OtherAgentInfo]  #: every other agent, scenario order
     cost: float  #: unscaled integral of xi^T H xi over the last period

@@ -56,8 +56,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["CoverageMetrics", "CoverageSeries", "compute_metrics", "covered", "sample_weights",
-           "shortest_open_path"]
+__all__ = ["CoverageMetrics", "CoverageSeries", "compute_metrics", "coverage_runs", "covered",
+           "sample_weights", "shortest_open_path"]
 
 F = NDArray[np.float64]
 
@@ -307,6 +307,36 @@ def _check(t: F, robot_xy: F, robot_vxy: F, poi_xy: F, radius: float) -> None:
         raise ValueError("t: must be strictly increasing")
 
 
+def coverage_runs(t: F, c: F) -> tuple[F, F]:
+    """Cumulative covered time and running longest uncovered interval (module docstring).
+
+    Parameters
+    ----------
+    t : (K,) sample times; c : (K, M) covered indicator (0/1).
+
+    Returns
+    -------
+    cum_cov, run_max : (K, M) [s]
+    """
+    k, m = c.shape
+    u = 1.0 - c
+    dt = np.diff(t)[:, None]
+    # cumulative covered / uncovered time: trapezoid of the midpoint-switching indicator
+    cum_cov = np.zeros((k, m))
+    cum_unc = np.zeros((k, m))
+    if k > 1:
+        cum_cov[1:] = np.cumsum(0.5 * (c[:-1] + c[1:]) * dt, axis=0)
+        cum_unc[1:] = np.cumsum(0.5 * (u[:-1] + u[1:]) * dt, axis=0)
+    # uncovered time since the last covered sample before k: the ongoing run when k is
+    # uncovered, the run that just ended when k is covered (0 if k - 1 was covered too)
+    idx = np.arange(k)[:, None]
+    last_cov = np.maximum.accumulate(np.where(c > 0, idx, 0), axis=0)  # (K, M), <= k
+    prev_cov = np.zeros((k, m), dtype=np.int64)
+    prev_cov[1:] = last_cov[:-1]
+    run = cum_unc - np.take_along_axis(cum_unc, prev_cov, axis=0)
+    return cum_cov, np.maximum.accumulate(run, axis=0)
+
+
 def compute_metrics(t: ArrayLike, robot_xy: ArrayLike, robot_vxy: ArrayLike,
                     poi_xy: ArrayLike, radius: float) -> CoverageMetrics:
     """Coverage metrics of a trajectory (SPEC decision 9; see the module docstring).
@@ -338,22 +368,7 @@ def compute_metrics(t: ArrayLike, robot_xy: ArrayLike, robot_vxy: ArrayLike,
     m = poi_xy.shape[0]
     T = float(t[-1] - t[0])
     c = covered(robot_xy, poi_xy, radius).astype(float)  # (K, M)
-    u = 1.0 - c
-    dt = np.diff(t)[:, None]
-    # cumulative covered / uncovered time: trapezoid of the midpoint-switching indicator
-    cum_cov = np.zeros((k, m))
-    cum_unc = np.zeros((k, m))
-    if k > 1:
-        cum_cov[1:] = np.cumsum(0.5 * (c[:-1] + c[1:]) * dt, axis=0)
-        cum_unc[1:] = np.cumsum(0.5 * (u[:-1] + u[1:]) * dt, axis=0)
-    # uncovered time since the last covered sample before k: the ongoing run when k is
-    # uncovered, the run that just ended when k is covered (0 if k - 1 was covered too)
-    idx = np.arange(k)[:, None]
-    last_cov = np.maximum.accumulate(np.where(c > 0, idx, 0), axis=0)  # (K, M), <= k
-    prev_cov = np.zeros((k, m), dtype=np.int64)
-    prev_cov[1:] = last_cov[:-1]
-    run = cum_unc - np.take_along_axis(cum_unc, prev_cov, axis=0)
-    run_max = np.maximum.accumulate(run, axis=0)  # (K, M)
+    cum_cov, run_max = coverage_runs(t, c)
     speed = np.linalg.norm(robot_vxy, axis=-1)  # (K, N)
     if T > 0:
         w = sample_weights(t)

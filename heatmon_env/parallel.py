@@ -63,9 +63,18 @@ class HeatMonitoringEnv(ParallelEnv):
     * per other agent r (scenario order): ``p_r - p`` (3) and its last received control
       points relative to ``p`` (12) (``communication:``, :mod:`heatmon_env.comms`).
 
+    With an ``events:`` section (POIs added, moved, removed during the episode,
+    :mod:`heatmon_env.scenario_events`) the POI block covers ``M_max`` slots
+    (``events.max_pois``) and each slot gets a mask bit: ``Box(9 + 4 M_max + 15 (N - 1),)``,
+    per slot ``mu_i - Pi p`` (2), ``xi_i`` (1), ``1`` if it holds a POI (1); an empty slot is
+    four zeros. The bounds stay those of the whole episode. A moving POI's ``mu_i`` is its
+    place on the path at the observation's time. Without events the layout above is kept
+    exactly.
+
     The same information is given structured in ``infos[agent]``, an
     :class:`heatmon_env.info.AgentInfo` (keys ``t``, ``position``, ``velocity``, ``theta``,
-    ``xi``, ``xi_error``, ``poi_xy``, ``control_points``, ``others``: name -> ``{position,
+    ``xi``, ``xi_error``, ``poi_xy``, ``poi_active`` (the POI mask), ``control_points``,
+    ``others``: name -> ``{position,
     control_points, issued_at, age, position_age}``, ``cost``, ``safety``): no decoding.
     ``state()`` gives the global state for centralised critics.
 
@@ -73,11 +82,12 @@ class HeatMonitoringEnv(ParallelEnv):
     Shared by all agents: ``-reward_scale * integral of xi^T H xi dt`` over the control
     period (trapezoidal at ``physics_dt``), i.e. the stage cost of (7) times ``Delta t``.
     ``infos[agent]["cost"]`` holds the unscaled integral; ``infos[agent]["safety"]``
-    the barrier minima over the period, QP interventions and failures.
+    the barrier minima over the period, QP interventions and failures. With events a POI
+    counts from the step it appears to the step it is removed (empty slots weigh 0).
 
     ## Episode end
     No termination. Truncation after ``duration / control_dt`` steps; agents are
-    removed in the step they finish.
+    removed in the step they finish. POI events never end an episode.
 
     ## Arguments
     config : str, Path, mapping or Scenario
@@ -133,7 +143,10 @@ class HeatMonitoringEnv(ParallelEnv):
         # other agents of each agent, scenario order: (N, N - 1)
         self._others_idx = np.array([[r for r in range(n) if r != j] for j in range(n)],
                                     int).reshape(n, n - 1)
-        self._obs_plus, self._obs_minus = self._observation_index(n, m)
+        self._events = sc.events is not None  # POIs come and go: a mask bit per slot
+        self._obs_plus, self._obs_minus = self._observation_index(n, m, self._events)
+        per = 4 if self._events else 3
+        self._poi_cols = 9 + per * np.arange(m)[:, None] + np.arange(per)  # (m, per)
         self.n_agents, self.n_pois = n, m
         a = sc.area
         self._lo = np.zeros(3)
@@ -141,12 +154,14 @@ class HeatMonitoringEnv(ParallelEnv):
         span = float(max(a.lx, a.ly, a.lz))
         p, hg = sc.pois, sc.heat
         xi0 = p.xi0 if p.positions is not None else p.random.xi0  # values, or their range
+        if self._events:
+            xi0 = np.r_[xi0, [a.xi0 for a in sc.events.add]]
         xi_lo, xi_hi = heat_bounds(xi0, hg.k_r, hg.k_d, sc.duration)
         self.heat_bounds = (xi_lo, xi_hi)  # every heat of the episode lies within
         own_lo = np.r_[self._lo, [-_V_OBS] * 3, -1, -1, 0]
         own_hi = np.r_[self._hi, [_V_OBS] * 3, 1, 1, 1]
-        poi_lo = np.tile([-span, -span, xi_lo], m)
-        poi_hi = np.tile([span, span, xi_hi], m)
+        poi_lo = np.tile([-span, -span, xi_lo] + [0.0] * self._events, m)
+        poi_hi = np.tile([span, span, xi_hi] + [1.0] * self._events, m)
         oth = np.full(15 * (n - 1), span)
         self._obs_lo = np.r_[own_lo, poi_lo, -oth].astype(np.float32)
         self._obs_hi = np.r_[own_hi, poi_hi, oth].astype(np.float32)
@@ -170,9 +185,9 @@ class HeatMonitoringEnv(ParallelEnv):
         b_hi = np.tile(self._hi, 4).astype(np.float32).astype(float)
         self._bezier_bounds = (b_lo, b_hi)  # the Box bounds of every Bezier action
         st_lo = np.r_[np.tile(self._lo, n), [-_V_OBS] * (3 * n), [-np.pi] * n, [xi_lo] * m,
-                      [0.0] * (2 * m), 0.0]
+                      [0.0] * (2 * m), 0.0, [0.0] * (m * self._events)]
         st_hi = np.r_[np.tile(self._hi, n), [_V_OBS] * (3 * n), [np.pi] * n, [xi_hi] * m,
-                      np.tile(self._hi[:2], m), 1.0]
+                      np.tile(self._hi[:2], m), 1.0, [1.0] * (m * self._events)]
         self.state_space = spaces.Box(st_lo.astype(np.float32), st_hi.astype(np.float32),
                                       dtype=np.float32)
         self._fig = None
@@ -180,11 +195,13 @@ class HeatMonitoringEnv(ParallelEnv):
         self._last_step = None
 
     @staticmethod
-    def _observation_index(n: int, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    def _observation_index(n: int, m: int, mask: bool = False
+                           ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Gather indices of every agent's observation (layout in the class docstring).
 
         Observations are ``src[plus] - src[minus]`` with ``src = [p (3 N), v (3 N),
-        cos theta (N), sin theta (N), t / T, mu (2 M), xi (M), control points (12 N), 0]``.
+        cos theta (N), sin theta (N), t / T, mu (2 M), xi (M), control points (12 N), 0]``
+        and, with ``mask`` (events), the POI mask ``(M)`` after the 0.
         """
         P, V, C, S, T = 0, 3 * n, 6 * n, 7 * n, 8 * n
         MU = 8 * n + 1
@@ -197,8 +214,8 @@ class HeatMonitoringEnv(ParallelEnv):
             pl += [C + j, S + j, T]
             mi = [Z] * 9
             for i in range(m):
-                pl += [MU + 2 * i, MU + 2 * i + 1, XI + i]
-                mi += [P + 3 * j, P + 3 * j + 1, Z]
+                pl += [MU + 2 * i, MU + 2 * i + 1, XI + i] + [Z + 1 + i] * mask
+                mi += [P + 3 * j, P + 3 * j + 1, Z] + [Z] * mask
             for r in range(n):
                 if r == j:
                     continue
@@ -331,9 +348,14 @@ class HeatMonitoringEnv(ParallelEnv):
         # every agent's observation in one gather; velocities and heats are bounded by
         # the final clip to the observation space (the same values as clipping first)
         src = np.concatenate([p.ravel(), v.ravel(), np.cos(th), np.sin(th), [tfrac],
-                              w.poi_xy.ravel(), w.xi, cp.ravel(), [0.0]])
+                              w.poi_xy.ravel(), w.xi, cp.ravel(), [0.0],
+                              w.poi_active if self._events else []])
         all_obs = self._comms.gather(src, self._obs_plus, self._obs_minus).astype(np.float32)
         np.minimum(np.maximum(all_obs, self._obs_lo, out=all_obs), self._obs_hi, out=all_obs)
+        if self._events:  # an empty slot is zeros
+            all_obs[:, self._poi_cols[~w.poi_active].ravel()] = 0.0
+        active_ro = w.poi_active.copy()
+        active_ro.flags.writeable = False
         obs, infos = {}, {}
         safety = self._safety_info()
         xi_ro = w.xi.copy()
@@ -353,6 +375,7 @@ class HeatMonitoringEnv(ParallelEnv):
                 "theta": float(th[j]),
                 "xi": xi_ro,
                 "poi_xy": poi_ro,
+                "poi_active": active_ro,
                 "control_points": cp[j].copy(),
                 "others": {names[r]: {"position": p[r].copy(), "control_points": cp[r].copy()}
                            for r in others},
@@ -367,12 +390,14 @@ class HeatMonitoringEnv(ParallelEnv):
                            self.scenario.safety_distance)
 
     def state(self) -> NDArray[np.float32]:
-        """Global state: positions, velocities, headings, heats, POI centres, ``t / T``."""
+        """Global state: positions, velocities, headings, heats, POI centres, ``t / T``
+        (and, with events, the POI mask)."""
         w = self.world
         s = np.concatenate([w.team.p.ravel(), np.clip(w.team.v, -_V_OBS, _V_OBS).ravel(),
                             np.angle(np.exp(1j * w.team.theta)),
                             np.clip(w.xi, *self.heat_bounds), w.poi_xy.ravel(),
-                            [min(w.t / self.scenario.duration, 1.0)]])
+                            [min(w.t / self.scenario.duration, 1.0)],
+                            w.poi_active if self._events else []])
         return np.clip(s.astype(np.float32), self.state_space.low, self.state_space.high)
 
     # ------------------------------------------------------------------ render
@@ -384,8 +409,8 @@ class HeatMonitoringEnv(ParallelEnv):
         return RenderState(
             t=w.t, area=(sc.area.lx, sc.area.ly), positions=w.team.p.copy(),
             is_uav=w.team.is_uav.copy(), curves=curves,
-            poi_xy=w.poi_xy.copy(), xi=w.xi.copy(),
-            sigma=sigma(w.xi, w.gains[2], w.gains[3], w.gains[4]),
+            poi_xy=w.poi_xy[w.poi_active], xi=w.xi[w.poi_active],  # the POIs that exist
+            sigma=sigma(w.xi, w.gains[2], w.gains[3], w.gains[4])[w.poi_active],
             heat_range=(self.heat_bounds[0], max(float(np.max(w.xi0)), 1.0)),
             zones=np.array([[*z.center, z.radius] for z in sc.no_fly_zones],
                            float).reshape(-1, 3))

@@ -39,6 +39,8 @@ Layout (the packaged ``single_uav`` is a complete example)::
     robots:
       - {name: uav_0, kind: uav, start: [x, y, z], ...}
     no_fly_zones: [{center: [x, y], radius: d}]
+    events: {max_pois: 6, add: [...], remove: [...], move: [...]}   # optional,
+                                          # heatmon_env.scenario_events
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ from .config_files import (
 )
 from .scenario_checks import check_heat, check_pois, check_robots, check_times, format_error
 from .scenario_comms import Communication, CommunicationField
+from .scenario_events import Events, check_events
 from .scenario_parts import (
     Area,
     HeatGains,
@@ -80,6 +83,7 @@ from .scenario_parts import (
 
 __all__ = [
     "Area",
+    "Events",
     "HeatGains",
     "NMPCConfig",
     "NoFlyZone",
@@ -215,11 +219,20 @@ class Scenario(_Strict):
     no_fly_zones: list[NoFlyZone] = Field(default_factory=list)
     communication: CommunicationField = Field(  # scenario_comms; dumped only when not default
         default_factory=Communication, exclude_if=lambda c: c == Communication())
+    events: Events | None = Field(  # scenario_events: POIs added, moved, removed
+        default=None, exclude_if=lambda e: e is None)
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
         check_times(self.control_dt, self.physics_dt, self.horizon, self.duration)
-        check_heat(self.heat, self.pois)
+        if self.events is not None:
+            if self.communication.heat_map != "ground_station":
+                raise ValueError("events: supported with communication.heat_map:"
+                                 " ground_station only")
+            self.events.max_pois = check_events(self.events, self.pois.count, self.area,
+                                                self.no_fly_zones, self.duration,
+                                                self.control_dt)
+        check_heat(self.heat, self.pois, self.poi_slots)
         check_pois(self.pois, self.area, self.no_fly_zones)
         for j, r in enumerate(self.robots):
             if r.name is None:
@@ -238,6 +251,11 @@ class Scenario(_Strict):
     def n_substeps(self) -> int:
         """Physics steps per control period."""
         return round(self.control_dt / self.physics_dt)
+
+    @property
+    def poi_slots(self) -> int:
+        """POI slots of the world and the observation: ``M``, or ``M_max`` with events."""
+        return self.pois.count if self.events is None else int(self.events.max_pois)
 
     @property
     def n_steps(self) -> int:

@@ -50,13 +50,14 @@ def per_poi(value: Any, m: int, field: str) -> None:
         raise ValueError(f"{field}: needs one value per POI ({m}) or a scalar, got {len(value)}")
 
 
-def check_heat(heat: HeatGains, pois: POIs) -> None:
-    """Per-POI lengths of the gains and initial heats; ``sigma_min < sigma_max``."""
-    m = pois.count
+def check_heat(heat: HeatGains, pois: POIs, slots: int | None = None) -> None:
+    """Per-POI lengths of the gains (one per slot with events) and initial heats;
+    ``sigma_min < sigma_max``."""
+    m = pois.count if slots is None else slots
     for key in ("k_r", "k_d", "k_sigma", "sigma_min", "sigma_max", "H", "l_max"):
         per_poi(getattr(heat, key), m, f"heat.{key}")
     if isinstance(pois.xi0, list) and pois.positions is not None:
-        per_poi(pois.xi0, m, "pois.xi0")
+        per_poi(pois.xi0, pois.count, "pois.xi0")
     smin = np.broadcast_to(np.asarray(heat.sigma_min, float), (m,))
     smax = np.broadcast_to(np.asarray(heat.sigma_max, float), (m,))
     if np.any(smax <= smin):

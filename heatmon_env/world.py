@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import bezier
+from .events import POISchedule
 from .heat import l_max_for_area, rk4_heats_casadi
 from .robots import BufferedFunction, Team, double_integrator, saturate, uav_tracking_law
 from .safety import SafetyFilter
@@ -244,7 +245,7 @@ class World:
         self.safety = SafetyFilter(scenario, self.team)
         self.monitor = Monitor(scenario, self.team.is_uav)
         self.use_safety = self.safety.n_var > 0
-        self.m = scenario.pois.count
+        self.m = scenario.poi_slots  # M, or M_max slots with events
         self.n = self.team.n
         self.n_sub = scenario.n_substeps
         self.dt = scenario.physics_dt
@@ -266,14 +267,21 @@ class World:
         self.control_points = np.zeros((self.n, 4, 3))
         self.t = 0.0
         self.steps = 0
+        # POIs that come and go (heatmon_env.events): which slots hold a POI, its id
+        self.poi_active = np.ones(self.m, bool)
+        self.poi_ids = np.arange(self.m)
+        self.schedule = POISchedule(scenario) if scenario.events is not None else None
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the episode's POIs (if random), put robots at their starts, time at 0."""
         sc = self.scenario
         poi_xy, xi0 = resolve_pois(sc, rng)
         hg = sc.heat
-        l_max = hg.l_max if hg.l_max is not None else l_max_for_area(
-            poi_xy, sc.area.lx, sc.area.ly)
+        if self.schedule is not None:  # slots: initial POIs, then room for the adds
+            poi_xy, xi0, l_slot = self.schedule.start(poi_xy, xi0)
+        l_max = hg.l_max if hg.l_max is not None else (
+            l_slot if self.schedule is not None else l_max_for_area(poi_xy, sc.area.lx,
+                                                                    sc.area.ly))
         gains = np.zeros((6, self.m))
         for i, v in enumerate((hg.k_r, hg.k_d, hg.k_sigma, hg.sigma_min, hg.sigma_max, l_max)):
             gains[i] = np.broadcast_to(np.asarray(v, float), (self.m,))
@@ -289,6 +297,8 @@ class World:
         self.control_points = bezier.hold(self.team.p)  # Algorithm 1, line 1
         self.t = 0.0
         self.steps = 0
+        if self.schedule is not None:
+            self.apply_events()
 
     def set_pois(self, poi_xy: F, xi0: F, gains: F) -> None:
         """Set the episode's POI centres (M, 2), initial heats (M,) and heat gains (6, M)
@@ -298,7 +308,8 @@ class World:
         self.xi0 = np.array(xi0, dtype=float)
         self.gains = np.array(gains, dtype=float)
         n_pos = 2 * self.n * (2 * self.n_sub + 1)
-        self._tail = np.concatenate([self.poi_xy.ravel(), self.gains.T.ravel(), self.h_weights])
+        h = self.h_weights * self.poi_active  # an absent POI costs nothing
+        self._tail = np.concatenate([self.poi_xy.ravel(), self.gains.T.ravel(), h])
         z = self._heat.args[0]
         z[self.m + n_pos:] = self._tail
         if self._period_fn is not None:
@@ -341,7 +352,19 @@ class World:
             st.min_distance[kd] = min(st.min_distance[kd], res.min_distance[kd])
         self.t = (self.steps + 1) * self.scenario.control_dt
         self.steps += 1
+        if self.schedule is not None:
+            self.apply_events()
         return res
+
+    def apply_events(self) -> None:
+        """The POI events of the current step (:mod:`heatmon_env.events`): the mask, the
+        positions, a new POI's heat from its ``xi0``; an absent POI has heat 0 and no cost."""
+        st = self.schedule.state(self.steps, self.poi_xy)
+        xi = np.where(st.appear, self.schedule.xi0[np.maximum(st.ids, 0)], self.xi)
+        xi[~st.active] = 0.0
+        self.xi = xi
+        self.poi_active, self.poi_ids = st.active, st.ids
+        self.set_pois(st.xy, self.xi0, self.gains)
 
     def _step_fused(self, cp: F) -> StepResult | None:
         """The period in one call; None (nothing changed) when some QP needs OSQP."""

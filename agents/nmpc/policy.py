@@ -132,7 +132,8 @@ class NMPCPolicy(Policy):
         sl = form.slices
         self._p = np.zeros(form.n_p)
         self._p[sl["gains"]] = w.gains.T.ravel()  # column-major (6, m) reshape
-        self._p[sl["h"]] = w.h_weights
+        self._h = w.h_weights.copy()  # times the POI mask at every solve (events)
+        self._p[sl["h"]] = self._h
         self._p[sl["poi"]] = w.poi_xy.ravel()
         # views of the parameter buffer, filled in place by parameters()
         n_stage = 2 * st.n_f + 1
@@ -186,6 +187,9 @@ class NMPCPolicy(Policy):
         p[sl["theta0"]] = info.get("theta", 0.0)
         p[sl["xi0"]] = info["xi"]
         p[sl["poi"]] = np.ravel(info["poi_xy"])
+        active = info.get("poi_active")  # an absent POI's heat term weighs 0
+        if active is not None:
+            np.multiply(self._h, active, out=p[sl["h"]])
         if st.n_others:
             others = info["others"]
             basis = pr.formulation.others_basis

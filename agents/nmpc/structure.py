@@ -32,7 +32,7 @@ class ProblemStructure:
     ----------
     kind : {"uav", "ugv"}
     m : int
-        POIs ``M``.
+        POIs ``M`` (``M_max`` slots with events: absent ones weigh 0 through ``h``).
     n_others : int
         Other agents, whose shared curves enter as parameters.
     n_f : int
@@ -187,7 +187,7 @@ def problem_structure(scenario: Scenario, agent: str, config: NMPCConfig) -> Pro
     z_d = config.z_d if config.z_d is not None else (robot.start[2] if uav else 0.0)
     area = scenario.area
     return ProblemStructure(
-        kind=robot.kind, m=scenario.pois.count, n_others=len(names) - 1, n_f=n_f,
+        kind=robot.kind, m=scenario.poi_slots, n_others=len(names) - 1, n_f=n_f,
         dt=float(dt), horizon=float(scenario.horizon), control_dt=float(scenario.control_dt),
         area=(area.lx, area.ly, area.lz), limits=tuple(map(float, limits)), gains=gains,
         k_v=config.k_v, k_u=config.k_u, k_omega=config.k_omega, k_r=config.k_r,

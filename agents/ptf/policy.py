@@ -132,6 +132,7 @@ class PTFPolicy(Policy):
         self.config = validate_options(PTFConfig, "PTFPolicy", {**base, **options})
         self.width = np.asarray(self.config.width, float)
         self.w: F | None = None
+        self._active: np.ndarray | None = None  # the POI mask of the last act (events)
         self._t_last: float | None = None
         self.radius = 0.0
         self.v_max = 0.0
@@ -155,6 +156,7 @@ class PTFPolicy(Policy):
             raise ValueError(f"width: needs one value per POI ({base.n_pois}), got"
                              f" {self.width.size}")
         self.w = None
+        self._active = None
         self._t_last = None
         self._saturated = 0
         self._steps = 0
@@ -168,6 +170,12 @@ class PTFPolicy(Policy):
         top = float(np.max(xp)) if xp.size else 0.0
         return c.w_max * xp / top if top > 0 else np.zeros_like(xp)
 
+    def _initial_rewards(self, xi: F, m: int) -> F:
+        c = self.config
+        if c.w0 == "heat":
+            return self._heat_rewards(xi)
+        return np.full(m, c.w_max if c.w0 is None else float(c.w0))
+
     def update_rewards(self, t: float, robots_xy: F, poi_xy: F, xi: F) -> F:
         """Advance the rewards to time ``t`` given all robots' planar positions (R, 2)."""
         c = self.config
@@ -177,10 +185,7 @@ class PTFPolicy(Policy):
             self._t_last = t
             return self.w
         if self.w is None:
-            if c.w0 == "heat":
-                self.w = self._heat_rewards(xi)
-            else:
-                self.w = np.full(m, c.w_max if c.w0 is None else float(c.w0))
+            self.w = self._initial_rewards(xi, m)
             self._t_last = t
         dt = max(0.0, t - self._t_last)
         self._t_last = t
@@ -208,7 +213,8 @@ class PTFPolicy(Policy):
         c = self.config
         s = np.broadcast_to(self.width, (poi_xy.shape[0],))
         d = xy[None, :] - poi_xy  # (M, 2)
-        g = self.w * np.exp(-np.sum(d * d, axis=1) / (2 * s**2))
+        w = self.w if self._active is None else self.w * self._active  # absent POIs: 0
+        g = w * np.exp(-np.sum(d * d, axis=1) / (2 * s**2))
         phi = float(np.sum(g))
         grad = -np.sum((g / s**2)[:, None] * d, axis=0)
         if others_xy is not None and len(others_xy) and c.repulsion > 0:
@@ -226,7 +232,12 @@ class PTFPolicy(Policy):
         others = [np.asarray(o["position"], float)[:2] for o in info.get("others", {}).values()]
         others_xy = np.array(others).reshape(-1, 2)
         robots_xy = np.vstack([p[None, :2], others_xy])
+        active = info.get("poi_active")  # POI events: absent slots pull nothing
+        self._active = None if active is None else np.asarray(active, bool)
         self.update_rewards(float(info["t"]), robots_xy, poi_xy, info["xi"])
+        if self._active is not None and not self._active.all():  # a POI appears fresh
+            self.w = np.where(self._active, self.w,
+                              self._initial_rewards(np.asarray(info["xi"], float), len(self.w)))
         _, grad = self.potential(p[:2], poi_xy, others_xy)
         v_xy = self.config.k * grad
         speed = float(np.linalg.norm(v_xy))

@@ -48,7 +48,8 @@ class BatchHeatMonitoringEnv:
     drawn as ``HeatMonitoringEnv.reset(seed=s + e)`` draws them); a copy whose episode is
     truncated resets itself at once, continuing its own generator (as ``reset()`` without
     a seed does). Only the ground-station heat map over the ideal network is supported
-    (the paper's setting): other ``communication`` settings are refused.
+    (the paper's setting): other ``communication`` settings are refused, and so are
+    scenarios with POI ``events``.
     """
 
     def __init__(self, config: Config, n_copies: int, action_mode: str = "bezier",
@@ -56,6 +57,9 @@ class BatchHeatMonitoringEnv:
         self.template = HeatMonitoringEnv(config, action_mode=action_mode, overrides=overrides,
                                           **field_overrides)
         pz = self.template
+        if pz.scenario.events is not None:
+            raise ValueError("events: the batched env does not support POIs that come and go;"
+                             " use heatmon_env.parallel_env")
         if pz._comms.active:
             raise ValueError("communication: the batched env supports the ground-station heat"
                              " map over the ideal network only")
