@@ -18,6 +18,7 @@ from .actions import INVALID_ACTION_MODES, action_shapes, check_action, expected
 from .comms import Comms
 from .heat import heat_bounds, sigma
 from .info import AgentInfo, SafetyInfo, safety_info
+from .observation import observation_index
 from .render import RENDER_MODES, RenderState
 from .scenario import Scenario, ScenarioError, load_scenario
 from .world import World
@@ -144,7 +145,7 @@ class HeatMonitoringEnv(ParallelEnv):
         self._others_idx = np.array([[r for r in range(n) if r != j] for j in range(n)],
                                     int).reshape(n, n - 1)
         self._events = sc.events is not None  # POIs come and go: a mask bit per slot
-        self._obs_plus, self._obs_minus = self._observation_index(n, m, self._events)
+        self._obs_plus, self._obs_minus = observation_index(n, m, self._events)
         per = 4 if self._events else 3
         self._poi_cols = 9 + per * np.arange(m)[:, None] + np.arange(per)  # (m, per)
         self.n_agents, self.n_pois = n, m
@@ -193,39 +194,6 @@ class HeatMonitoringEnv(ParallelEnv):
         self._fig = None
         self._np_random: np.random.Generator | None = None
         self._last_step = None
-
-    @staticmethod
-    def _observation_index(n: int, m: int, mask: bool = False
-                           ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """Gather indices of every agent's observation (layout in the class docstring).
-
-        Observations are ``src[plus] - src[minus]`` with ``src = [p (3 N), v (3 N),
-        cos theta (N), sin theta (N), t / T, mu (2 M), xi (M), control points (12 N), 0]``
-        and, with ``mask`` (events), the POI mask ``(M)`` after the 0.
-        """
-        P, V, C, S, T = 0, 3 * n, 6 * n, 7 * n, 8 * n
-        MU = 8 * n + 1
-        XI = MU + 2 * m
-        CP = XI + m
-        Z = CP + 12 * n
-        plus, minus = [], []
-        for j in range(n):
-            pl = [P + 3 * j + d for d in range(3)] + [V + 3 * j + d for d in range(3)]
-            pl += [C + j, S + j, T]
-            mi = [Z] * 9
-            for i in range(m):
-                pl += [MU + 2 * i, MU + 2 * i + 1, XI + i] + [Z + 1 + i] * mask
-                mi += [P + 3 * j, P + 3 * j + 1, Z] + [Z] * mask
-            for r in range(n):
-                if r == j:
-                    continue
-                pl += [P + 3 * r + d for d in range(3)]
-                mi += [P + 3 * j + d for d in range(3)]
-                pl += [CP + 12 * r + 3 * c + d for c in range(4) for d in range(3)]
-                mi += [P + 3 * j + d for c in range(4) for d in range(3)]
-            plus.append(pl)
-            minus.append(mi)
-        return np.array(plus, int), np.array(minus, int)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
