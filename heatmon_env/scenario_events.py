@@ -170,8 +170,12 @@ def check_events(ev: Events, m0: int, area: Area, zones: Sequence[NoFlyZone], du
                     raise ValueError(f"{f}: must be in [0, duration = {duration:g}] (got {t})")
             if kind != "add" and e.poi >= n_ids:
                 raise ValueError(f"events.{kind}.{j}.poi: no POI {e.poi} (the ids are {ids})")
+    limit = float(np.finfo(np.float32).max) / 4  # the heats stay finite in float32
     for j, a in enumerate(ev.add):
         _inside(f"events.add.{j}.position", a.position, area, zones)
+        if abs(a.xi0) >= limit:
+            raise ValueError(f"events.add.{j}.xi0: must be within +-{limit:.3g} (the float32"
+                             f" observations' range), got {a.xi0}")
     on, off = _lifetimes(ev, m0, control_dt)
     seen: set[int] = set()
     for j, r in enumerate(ev.remove):
