@@ -67,6 +67,8 @@ def events_figures(out: Path, duration: float | None = None, seed: int = 0) -> d
                        label=f"POI {i}")
             if not live[-1]:
                 ax.scatter(*track[-1], color=c, s=120, marker="x", zorder=3)
+            if moved:
+                ax.scatter(*track[-1], color=c, s=70, marker="^", edgecolors="k", zorder=3)
             xi = np.where(live, tr.xi[np.arange(len(tr.t)), np.argmax(tr.poi_id == i, axis=1)],
                           np.nan)
             hax.plot(tr.t, xi, color=c, lw=1.0, label=f"POI {i}")
@@ -82,7 +84,8 @@ def events_figures(out: Path, duration: float | None = None, seed: int = 0) -> d
     axes[-1].legend(fontsize=7, loc="upper right")
     heat_axes[0].legend(fontsize=7, ncol=3)
     heat_axes[-1].set_xlabel("t [s]  (dotted: events)")
-    fig.suptitle("single_uav_events: * added POI, x removed, dashed a POI's path", fontsize=10)
+    fig.suptitle("single_uav_events: * added POI (t = 50 s), x removed (t = 100 s), dashed a"
+                 " POI's path (t = 30-90 s, ^ its end)", fontsize=10)
     out.mkdir(parents=True, exist_ok=True)
     fig.savefig(out / "events_paths.png", dpi=110)
     heat_fig.savefig(out / "events_heats.png", dpi=110)

@@ -9,14 +9,28 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import heatmon_env
 from heatmon_env import ScenarioError
-from heatmon_env.scenario import list_configs
+from heatmon_env.scenario import list_configs, load_scenario
 
 CONFIGS = list_configs()
 
 
+def short_env(path, **kw):
+    """The config over 1 s; its POI events (if any) moved into that second in proportion."""
+    d = load_scenario(path).model_dump()
+    if d.get("events"):
+        f = 1.0 / d["duration"]
+        ev = d["events"]
+        for e in ev["add"] + ev["remove"] + ev["move"]:
+            e["t"] *= f
+        for w in (w for mv in ev["move"] for w in mv["path"]):
+            w["t"] *= f
+    d["duration"] = 1.0
+    return heatmon_env.parallel_env(d, **kw)
+
+
 @pytest.mark.parametrize("path", CONFIGS)
 def test_parallel_api(path):
-    env = heatmon_env.parallel_env(path, duration=1.0)
+    env = short_env(path)
     parallel_api_test(env, num_cycles=25)
     # the same space object on every call
     a = env.possible_agents[0]
@@ -26,7 +40,7 @@ def test_parallel_api(path):
 
 @pytest.mark.parametrize("path", CONFIGS)
 def test_parallel_seed(path):
-    parallel_seed_test(lambda: heatmon_env.parallel_env(path, duration=1.0))
+    parallel_seed_test(lambda: short_env(path))
 
 
 def rollout(path, seed, steps, action_seed=0, **kw):

@@ -28,7 +28,8 @@ def _ptf(**kw) -> tuple[PTFPolicy, dict]:
 def _info(base: dict, position, xi, poi_xy, t=0.0) -> dict:
     info = dict(base)
     info.update(position=np.asarray(position, float), xi=np.asarray(xi, float),
-                poi_xy=np.asarray(poi_xy, float), t=t, others={})
+                poi_xy=np.asarray(poi_xy, float), t=t, others={},
+                poi_active=np.ones(len(poi_xy), bool))
     return info
 
 

@@ -14,7 +14,8 @@ from heatmon_env.scenario import ScenarioError, list_configs, load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
 from heatmon_env.vector.barriers import BatchBarriers
 
-REFUSED = {"three_uav_consensus"}  # communication other than the ideal ground station
+# communication other than the ideal ground station; POIs that come and go
+REFUSED = {"three_uav_consensus", "single_uav_events"}
 
 
 def _with_safety(name: str) -> bool:
