@@ -55,6 +55,11 @@ def events_figures(out: Path, duration: float | None = None, seed: int = 0) -> d
                                                     "T_f_i")}
         metrics[pol]["cost_integral"] = float(np.sum(tr.cost))
         xy, alive = identity_view(tr.poi_track, tr.poi_id)
+        dist = np.linalg.norm(tr.p[:, None, 0, :2] - xy, axis=-1)  # (K, P) robot to each POI
+        # closest approach to each POI while it does not exist (after a removal, before an add)
+        metrics[pol]["closest_while_absent"] = [
+            float(dist[~alive[:, i], i].min()) if (~alive[:, i]).any() else None
+            for i in range(xy.shape[1])]
         ax.plot(tr.p[:, 0, 0], tr.p[:, 0, 1], color="0.55", lw=0.5, label="UAV path")
         for i in range(xy.shape[1]):
             c = colours(i)
