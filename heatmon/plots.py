@@ -64,6 +64,8 @@ def _draw_paths(ax, traj: Trajectory, title: str | None = None) -> None:
     for z in sc.get("no_fly_zones", []) or []:
         ax.add_patch(Circle(z["center"], z["radius"], color="red", alpha=0.25, lw=0))
     for i, ((x, y), s) in enumerate(zip(traj.poi_xy, _sigma_max(traj))):
+        if traj.poi_id.size and traj.poi_id[-1, i] < 0:
+            continue  # POI events: an empty slot at the end
         ax.add_patch(Circle((x, y), s, fill=False, color="k", lw=1.0))
         ax.plot(x, y, "k+", ms=5)
         ax.annotate(str(i + 1), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
@@ -92,7 +94,10 @@ def plot_paths(traj: Trajectory, path: str | Path) -> Path:
 
 def _draw_heats(ax, traj: Trajectory, title: str | None = None) -> None:
     for i in range(traj.xi.shape[1]):
-        ax.plot(traj.t, traj.xi[:, i], lw=1.0, label=f"POI {i + 1}")
+        xi = traj.xi[:, i]
+        if traj.poi_id.size:  # POI events: a slot's heat only while it holds a POI
+            xi = np.where(traj.poi_id[:, i] >= 0, xi, np.nan)
+        ax.plot(traj.t, xi, lw=1.0, label=f"POI {i + 1}")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("heat xi")
     ax.set_title(title or f"{traj.policy}: heats")

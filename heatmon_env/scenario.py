@@ -240,7 +240,7 @@ class Scenario(_Strict):
                                  " ground_station only")
             self.events.max_pois = check_events(self.events, self.pois.count, self.area,
                                                 self.no_fly_zones, self.duration,
-                                                self.control_dt)
+                                                self.control_dt, self.pois.positions)
         check_heat(self.heat, self.pois, self.poi_slots)
         check_heat_bounds(self.heat, self.pois, self.duration)
         check_pois(self.pois, self.area, self.no_fly_zones)

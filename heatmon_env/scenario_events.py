@@ -18,7 +18,8 @@ stays at the last one; one move per POI. Times are seconds in ``[0, duration]`` 
 effect at the first control period boundary at or after them (:func:`event_step`).
 Every add/remove/move is checked against the timeline: the POI exists (added before, not
 removed yet), no POI is removed twice, positions lie in the area and outside the no-fly
-zones (unless a zone ``covers_pois``), and ``max_pois`` is at least the largest number of
+zones and a path's segments keep out of them (unless a zone ``covers_pois``; with random
+initial POIs a move's first segment is not checked), and ``max_pois`` is at least the largest number of
 POIs existing at once. Slots (the rows of the observation): slot ``i < M`` holds initial
 POI ``i``; an added POI takes the lowest free slot at its step (a removal in the same step
 frees its slot first). Per-POI heat gains given as lists have one value per slot
@@ -150,9 +151,25 @@ def _inside(field: str, xy: Sequence[float], area: Area, zones: Sequence[NoFlyZo
                              f" radius {z.radius}); set covers_pois: true to allow")
 
 
+def _segment_clear(field: str, a: Sequence[float], b: Sequence[float],
+                   zones: Sequence[NoFlyZone]) -> None:
+    """The straight segment a -> b keeps out of every no-fly zone (unless it covers POIs)."""
+    pa, pb = np.asarray(a, float), np.asarray(b, float)
+    for k, z in enumerate(zones):
+        o = np.asarray(z.center, float)
+        d = pb - pa
+        s = float(np.clip(np.dot(o - pa, d) / max(float(np.dot(d, d)), 1e-300), 0.0, 1.0))
+        if not z.covers_pois and np.linalg.norm(pa + s * d - o) < z.radius:
+            raise ValueError(f"{field}: the segment to it crosses no_fly_zones.{k} (center"
+                             f" {z.center}, radius {z.radius}); set covers_pois: true to allow")
+
+
 def check_events(ev: Events, m0: int, area: Area, zones: Sequence[NoFlyZone], duration: float,
-                 control_dt: float) -> int:
+                 control_dt: float, initial_xy: Sequence[Sequence[float]] | None = None) -> int:
     """Check the events against the timeline; return ``M_max`` (``max_pois`` or its default).
+
+    ``start_xy`` are the POIs' known places (the initial ones when given explicitly, then
+    the adds): a move's segments from there are checked against the no-fly zones too.
 
     Raises
     ------
@@ -160,6 +177,8 @@ def check_events(ev: Events, m0: int, area: Area, zones: Sequence[NoFlyZone], du
         One line naming the field (``events.remove.0.poi``), the rule and the value.
     """
     n_ids = m0 + len(ev.add)
+    start_xy = ([list(p) for p in initial_xy] if initial_xy is not None else [None] * m0) + [
+        a.position for a in ev.add]
     ids = f"0 .. {n_ids - 1}: {m0} initial, then the {len(ev.add)} adds in order"
     for kind in ("add", "remove", "move"):
         for j, e in enumerate(getattr(ev, kind)):
@@ -194,13 +213,17 @@ def check_events(ev: Events, m0: int, area: Area, zones: Sequence[NoFlyZone], du
         k = event_step(mv.t, control_dt)
         if k < on[mv.poi] or (off[mv.poi] is not None and k >= off[mv.poi]):
             raise ValueError(f"events.move.{j}.t: POI {mv.poi} does not exist at t = {mv.t:g}")
-        prev = mv.t
+        prev, here = mv.t, start_xy[mv.poi]
         for q, w in enumerate(mv.path):
             if not w.t > prev:
                 raise ValueError(f"events.move.{j}.path.{q}.t: must be > {prev:g}, the time"
                                  f" before it (got {w.t})")
             prev = w.t
-            _inside(f"events.move.{j}.path.{q}.position", w.position, area, zones)
+            field = f"events.move.{j}.path.{q}.position"
+            _inside(field, w.position, area, zones)
+            if here is not None:
+                _segment_clear(field, here, w.position, zones)
+            here = w.position
     _, peak = slot_plan(ev, m0, control_dt)
     if ev.max_pois is not None and ev.max_pois < peak:
         raise ValueError(f"events.max_pois: must be >= {peak}, the most POIs that exist at"

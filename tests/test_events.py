@@ -53,13 +53,16 @@ def hold_run(config: dict, seed: int = 0):
     ({"add": [{"t": 1.0, "position": [9, 1]}]}, "events.add.0.position", "in the area"),
     ({"move": [{"poi": 0, "t": 1.0, "path": [{"t": 0.5, "position": [1, 1]}]}]},
      "events.move.0.path.0.t", "must be > 1"),
+    ({"move": [{"poi": 0, "t": 0.5, "path": [{"t": 1.0, "position": [2.0, 4.0]}]}]},
+     "events.move.0.path.0.position", "crosses no_fly_zones.0"),
     ({"remove": [{"t": 0.5, "poi": 0}], "move": [{"poi": 0, "t": 1.0,
                                                   "path": [{"t": 1.5, "position": [1, 1]}]}]},
      "events.move.0.t", "does not exist"),
 ])
 def test_bad_events_refused_in_one_line(events, field, text):
+    zone = [{"center": [1.1, 1.9], "radius": 0.3}]  # on the line from POI 0 to [2, 4]
     with pytest.raises(ScenarioError) as err:
-        load_scenario(scenario(events))
+        load_scenario(scenario(events, no_fly_zones=zone if "crosses" in text else []))
     msg = str(err.value)
     assert "\n" not in msg and msg.startswith(field) and text in msg, msg
 
