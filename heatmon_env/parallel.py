@@ -41,6 +41,8 @@ class HeatMonitoringEnv(ParallelEnv):
     control period ``control_dt``: each agent issues a reference cubic Bezier over the
     horizon ``T_f``; the world samples it every ``physics_dt``, runs the tracker, the
     safety QP and the plant, and integrates the heats with RK4 from the true positions.
+    With ``events:`` POIs appear, move and disappear during the episode
+    (:mod:`heatmon_env.events`; ``docs/extensions.md``).
 
     ## Action space
     ``action_mode="bezier"`` (default): ``Box(12,)``, the four world-frame control points

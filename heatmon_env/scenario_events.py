@@ -34,7 +34,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydantic import Field, field_validator
 
-from .scenario_parts import Area, NonNegative, NoFlyZone, Real, Vec, _Strict
+from .scenario_parts import Area, NoFlyZone, NonNegative, Real, Vec, _Strict
 
 __all__ = ["AddPOI", "Events", "MovePOI", "RemovePOI", "Waypoint", "check_events", "event_step",
            "slot_plan"]
@@ -101,7 +101,7 @@ def event_step(t: float, control_dt: float) -> int:
     The first period boundary at or after ``t`` (a time within 1e-9 periods of a boundary
     is that boundary): from then on the POI is observed, integrated and paid for.
     """
-    return int(math.ceil(t / control_dt - 1e-9))
+    return math.ceil(t / control_dt - 1e-9)
 
 
 def _lifetimes(ev: Events, m0: int, control_dt: float) -> tuple[list[int], list[int | None]]:

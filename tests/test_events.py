@@ -73,7 +73,7 @@ def test_max_pois_counts_slot_reuse():
           "add": [{"t": 1.0, "position": [1.0, 1.0], "xi0": 3.0}]}
     env, out = hold_run(scenario(ev))
     assert env.observation_space("uav_0").shape == (9 + 4 * 5,)
-    t, obs, info, _ = out[-1]
+    info = out[-1][2]
     assert info["poi_active"].all() and info["xi"][1] != 0.0
     np.testing.assert_allclose(info["poi_xy"][1], [1.0, 1.0])
     assert env.world.poi_ids[1] == 5  # the added POI's id in the freed slot
@@ -119,8 +119,8 @@ def test_added_poi_appears_at_its_step_and_its_heat_follows_4_6():
     robot = np.array([out[0][2]["position"][:2]])
     poi = np.array([pos])
     hg = sc.heat
-    gains = dict(k_r=hg.k_r, k_d=hg.k_d, k_sigma=hg.k_sigma, sigma_min=hg.sigma_min,
-                 sigma_max=hg.sigma_max, l_max=l_max_for_area(poi, sc.area.lx, sc.area.ly))
+    gains = {"k_r": hg.k_r, "k_d": hg.k_d, "k_sigma": hg.k_sigma, "sigma_min": hg.sigma_min,
+             "sigma_max": hg.sigma_max, "l_max": l_max_for_area(poi, sc.area.lx, sc.area.ly)}
     xi = np.array([xi0])
     n_phys = (len(out) - 1 - on) * sc.n_substeps
     for _ in range(n_phys):
