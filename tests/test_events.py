@@ -182,8 +182,9 @@ def test_lifetime_metrics_equal_the_metrics_over_each_lifetime():
     assert life.series.T_n_i[-1, 1] == life.series.T_n_i[249, 1]  # frozen after removal
 
 
-def test_rollout_metrics_count_a_removed_poi_over_its_lifetime():
+def test_rollout_metrics_count_a_removed_poi_over_its_lifetime(tmp_path):
     from heatmon.rollout import simulate
+    from heatmon.trajectory import Trajectory
 
     traj = simulate(scenario({"remove": [{"t": 1.0, "poi": 0}]}, duration=3.0), "ptf", seed=0)
     met = traj.metrics()
@@ -192,6 +193,9 @@ def test_rollout_metrics_count_a_removed_poi_over_its_lifetime():
                           traj.poi_track[0, :1], traj.coverage_radius)
     assert met.T_n_i[0] == pytest.approx(cut.T_n_i[0]) and met.T_f_i[0] == cut.T_f_i[0]
     assert np.all(traj.poi_id[k:, 0] == -1) and np.all(traj.poi_id[:k, 0] == 0)
+    back = Trajectory.load(traj.save(tmp_path / "t.npz"))  # the POI record survives a file
+    np.testing.assert_array_equal(back.poi_id, traj.poi_id)
+    assert back.metrics().T_o == met.T_o and back.metrics().T_f == met.T_f
 
 
 # ---------------------------------------------------------------------------- policies
