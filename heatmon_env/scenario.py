@@ -238,9 +238,8 @@ class Scenario(_Strict):
             if self.communication.heat_map != "ground_station":
                 raise ValueError("events: supported with communication.heat_map:"
                                  " ground_station only")
-            self.events.max_pois = check_events(self.events, self.pois.count, self.area,
-                                                self.no_fly_zones, self.duration,
-                                                self.control_dt, self.pois.positions)
+            check_events(self.events, self.pois.count, self.area, self.no_fly_zones,
+                         self.duration, self.control_dt, self.pois.positions)
         check_heat(self.heat, self.pois, self.poi_slots)
         check_heat_bounds(self.heat, self.pois, self.duration)
         check_pois(self.pois, self.area, self.no_fly_zones)
@@ -265,7 +264,10 @@ class Scenario(_Strict):
     @property
     def poi_slots(self) -> int:
         """POI slots of the world and the observation: ``M``, or ``M_max`` with events."""
-        return self.pois.count if self.events is None else int(self.events.max_pois)
+        ev = self.events
+        if ev is None:
+            return self.pois.count
+        return ev.max_pois if ev.max_pois is not None else self.pois.count + len(ev.add)
 
     @property
     def n_steps(self) -> int:

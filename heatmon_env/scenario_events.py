@@ -19,8 +19,8 @@ effect at the first control period boundary at or after them (:func:`event_step`
 Every add/remove/move is checked against the timeline: the POI exists (added before, not
 removed yet), no POI is removed twice, positions lie in the area and outside the no-fly
 zones and a path's segments keep out of them (unless a zone ``covers_pois``; with random
-initial POIs a move's first segment is not checked), and ``max_pois`` is at least the largest number of
-POIs existing at once. Slots (the rows of the observation): slot ``i < M`` holds initial
+initial POIs a move's first segment is not checked), and ``max_pois`` is at least the
+largest number of POIs existing at once (unset: ``M`` + the adds). Slots (the rows of the observation): slot ``i < M`` holds initial
 POI ``i``; an added POI takes the lowest free slot at its step (a removal in the same step
 frees its slot first). Per-POI heat gains given as lists have one value per slot
 (``max_pois``).

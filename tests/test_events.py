@@ -94,6 +94,14 @@ def test_every_packaged_config_without_events_keeps_its_observation_size():
         assert "events" not in sc.model_dump()
 
 
+def test_max_pois_default_follows_the_adds():
+    ev = {"add": [{"t": 1.0, "position": [1.0, 1.0]}]}
+    sc = load_scenario(scenario(ev))
+    assert sc.events.max_pois is None and sc.poi_slots == 6
+    more = {"events.add": [{"t": 1.0, "position": [1.0, 1.0]}, {"t": 1.5, "position": [2, 1]}]}
+    assert load_scenario(sc, **more).poi_slots == 7  # not frozen at the first default
+
+
 def test_packaged_event_config_loads():
     sc = load_scenario("single_uav_events")
     assert sc.events.max_pois == 6 and sc.poi_slots == 6
