@@ -279,3 +279,20 @@ def test_ptf_ignores_absent_pois():
         outs[name] = team.policies[a].act(obs[a], info)
     assert np.linalg.norm(outs["absent"][:2]) < 1e-9  # nothing exists: no pull
     assert outs["present"][1] > 0.1  # towards the POI straight ahead (y = 1.0)
+
+
+def test_campaign_run_counts_pois_over_their_lifetimes():
+    from heatmon.campaign.runner import run_one
+    from heatmon.campaign.tasks import CampaignTask
+    from heatmon.campaign.trust import DEFAULT_METRICS, DEFAULT_SIMULATE
+    from heatmon.rollout import simulate
+
+    sc = scenario({"remove": [{"t": 1.0, "poi": 0}]}, duration=3.0)
+    task = CampaignTask(run_id="r", task_hash="h", controller="ptf", policy="ptf",
+                        policy_kwargs={}, M=5, replicate=0, seed=0, duration=3.0, radius=0.5,
+                        scenario=sc, simulate=DEFAULT_SIMULATE, metrics=DEFAULT_METRICS)
+    row = run_one(task)
+    want = simulate(sc, "ptf", seed=0).metrics(0.5)
+    assert row.ok and row.T_o == pytest.approx(want.T_o) and row.T_f == pytest.approx(want.T_f)
+    other = run_one(CampaignTask(**{**task.as_dict(), "metrics": "heatmon_env.metrics:covered"}))
+    assert not other.ok and "cannot count POIs over their lifetimes" in other.error

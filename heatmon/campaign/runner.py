@@ -108,6 +108,21 @@ def _save_trajectory(traj: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _lifetime_metrics(traj: Any, task: CampaignTask) -> Any:
+    """Metrics of a run whose POIs came and went (:mod:`heatmon_env.metrics_events`)."""
+    from heatmon_env.events import identity_view
+    from heatmon_env.metrics_events import compute_lifetime_metrics
+
+    from .trust import DEFAULT_METRICS
+
+    if task.metrics != DEFAULT_METRICS:
+        raise ValueError(f"metrics: {task.metrics} cannot count POIs over their lifetimes;"
+                         f" scenarios with POI events use {DEFAULT_METRICS}'s lifetime form")
+    xy, alive = identity_view(traj.poi_track, traj.poi_id)
+    return compute_lifetime_metrics(traj.t, traj.p[..., :2], traj.v[..., :2], xy, alive,
+                                    task.radius)
+
+
 def run_one(task: CampaignTask | Mapping[str, Any]) -> RunResult:
     """Run one campaign task; return its result row (never raises for a failed run).
 
@@ -145,8 +160,11 @@ def run_one(task: CampaignTask | Mapping[str, Any]) -> RunResult:
             raise RuntimeError(f"run stopped before the end: {traj.error}")
         p = np.asarray(traj.p, float)
         v = np.asarray(traj.v, float)
-        metrics = compute_metrics(np.asarray(traj.t, float), p[..., :2], v[..., :2],
-                                  np.asarray(traj.poi_xy, float), task.radius)
+        if np.asarray(getattr(traj, "poi_id", ())).size:  # POI events: each POI's lifetime
+            metrics = _lifetime_metrics(traj, task)
+        else:
+            metrics = compute_metrics(np.asarray(traj.t, float), p[..., :2], v[..., :2],
+                                      np.asarray(traj.poi_xy, float), task.radius)
         values: dict[str, Any] = {k: float(getattr(metrics, k)) for k in METRICS}
         values.update(_solver_stats(getattr(traj, "policy_stats", None) or {}))
         inter = np.asarray(getattr(traj, "interventions", np.zeros((0, 1))), float)
