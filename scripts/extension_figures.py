@@ -57,6 +57,12 @@ def events_figures(out: Path, duration: float | None = None, seed: int = 0) -> d
         xy, alive = identity_view(tr.poi_track, tr.poi_id)
         dist = np.linalg.norm(tr.p[:, None, 0, :2] - xy, axis=-1)  # (K, P) robot to each POI
         # closest approach to each POI while it does not exist (after a removal, before an add)
+        cov = (dist <= sc.coverage_radius) & alive  # covered while it exists
+        metrics[pol]["visits"] = (cov[0].astype(int) + (cov[1:] & ~cov[:-1]).sum(axis=0)).tolist()
+        mv = (tr.t >= sc.events.move[0].t) & (tr.t <= sc.events.move[0].path[-1].t)
+        i_mv = sc.events.move[0].poi
+        metrics[pol]["visits_during_move"] = int(np.sum(cov[mv][1:, i_mv] & ~cov[mv][:-1, i_mv])
+                                                 + cov[mv][0, i_mv])
         metrics[pol]["closest_while_absent"] = [
             float(dist[~alive[:, i], i].min()) if (~alive[:, i]).any() else None
             for i in range(xy.shape[1])]
