@@ -94,6 +94,18 @@ def test_every_packaged_config_without_events_keeps_its_observation_size():
         assert "events" not in sc.model_dump()
 
 
+def test_shipped_learned_model_still_fits_its_scenario():
+    import json
+    from pathlib import Path
+
+    cfg = Path(__file__).resolve().parents[1] / "models" / "ppo_single_uav" / "train_config.json"
+    if not cfg.exists():
+        pytest.skip("no shipped model in this checkout")
+    train = json.loads(cfg.read_text())
+    env = heatmon_env.parallel_env(train["scenario"])
+    assert env.observation_space("uav_0").shape == tuple(train["observation_shape"]) == (24,)
+
+
 def test_max_pois_default_follows_the_adds():
     ev = {"add": [{"t": 1.0, "position": [1.0, 1.0]}]}
     sc = load_scenario(scenario(ev))
