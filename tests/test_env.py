@@ -9,23 +9,15 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import heatmon_env
 from heatmon_env import ScenarioError
-from heatmon_env.scenario import list_configs, load_scenario
+from heatmon_env.scenario import list_configs
+from short_scenarios import short
 
 CONFIGS = list_configs()
 
 
 def short_env(path, **kw):
     """The config over 1 s; its POI events (if any) moved into that second in proportion."""
-    d = load_scenario(path).model_dump()
-    if d.get("events"):
-        f = 1.0 / d["duration"]
-        ev = d["events"]
-        for e in ev["add"] + ev["remove"] + ev["move"]:
-            e["t"] *= f
-        for w in (w for mv in ev["move"] for w in mv["path"]):
-            w["t"] *= f
-    d["duration"] = 1.0
-    return heatmon_env.parallel_env(d, **kw)
+    return heatmon_env.parallel_env(short(path, 1.0), **kw)
 
 
 @pytest.mark.parametrize("path", CONFIGS)

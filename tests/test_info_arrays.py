@@ -14,6 +14,7 @@ from heatmon_env.info import AgentInfo
 from heatmon_env.info_arrays import AgentArrayInfo, others_array
 from heatmon_env.safety.monitor import KINDS
 from heatmon_env.scenario import list_configs
+from short_scenarios import short
 
 KEYS = set(typing.get_type_hints(AgentArrayInfo))
 STRUCTURED = set(typing.get_type_hints(AgentInfo)) | {"invalid_actions"}
@@ -21,7 +22,7 @@ STRUCTURED = set(typing.get_type_hints(AgentInfo)) | {"invalid_actions"}
 
 def _pair(name: str, steps: int, seed: int = 3):
     """(arrays infos, structured infos) of two envs stepped with the same actions."""
-    envs = [heatmon_env.parallel_env(name, duration=0.05 * steps, info_mode=mode)
+    envs = [heatmon_env.parallel_env(short(name, 0.05 * steps), info_mode=mode)
             for mode in ("arrays", "structured")]
     rng = np.random.default_rng(seed)
     out = [[env.reset(seed=seed)[1] for env in envs]]

@@ -17,6 +17,7 @@ from torchrl.envs.utils import check_env_specs
 
 import heatmon_env
 from heatmon_env.scenario import list_configs
+from short_scenarios import short
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "learned.md"
 STEPS = 50
@@ -47,7 +48,7 @@ def test_the_documented_snippet_runs():
 
 def _replay(name: str, td, group_map: dict[str, list[str]], seed: int) -> None:
     """Step the plain env with the actions TorchRL sent; compare everything it returned."""
-    env = heatmon_env.parallel_env(name, duration=0.05 * STEPS)
+    env = heatmon_env.parallel_env(short(name, 0.05 * STEPS))
     groups = {ag: (g, i) for g, ags in group_map.items() for i, ag in enumerate(ags)}
     obs, infos = env.reset(seed=seed)
     for k in range(STEPS):
@@ -75,7 +76,7 @@ def _replay(name: str, td, group_map: dict[str, list[str]], seed: int) -> None:
 def test_wrapped_config_passes_spec_checks_and_replays(name):
     """``check_env_specs`` passes, and a 50-step random rollout from ``reset(seed)`` is the
     plain env's episode for the same seed and actions, down to every info entry."""
-    env = PettingZooWrapper(env=heatmon_env.parallel_env(name, duration=0.05 * STEPS),
+    env = PettingZooWrapper(env=heatmon_env.parallel_env(short(name, 0.05 * STEPS)),
                             return_state=True)
     check_env_specs(env)
     torch.manual_seed(0)
