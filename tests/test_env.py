@@ -6,11 +6,11 @@ Scenarios are named by their packaged config, so the tests run from any director
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
+from short_scenarios import short
 
 import heatmon_env
 from heatmon_env import ScenarioError
 from heatmon_env.scenario import list_configs
-from short_scenarios import short
 
 CONFIGS = list_configs()
 

@@ -7,6 +7,7 @@ import typing
 
 import numpy as np
 import pytest
+from short_scenarios import short
 
 import heatmon_env
 from agents.ptf import PTFPolicy
@@ -14,7 +15,6 @@ from heatmon_env.info import AgentInfo
 from heatmon_env.info_arrays import AgentArrayInfo, others_array
 from heatmon_env.safety.monitor import KINDS
 from heatmon_env.scenario import list_configs
-from short_scenarios import short
 
 KEYS = set(typing.get_type_hints(AgentArrayInfo))
 STRUCTURED = set(typing.get_type_hints(AgentInfo)) | {"invalid_actions"}

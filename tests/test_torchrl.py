@@ -12,12 +12,12 @@ import pytest
 
 torchrl = pytest.importorskip("torchrl")
 import torch
+from short_scenarios import short
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 from torchrl.envs.utils import check_env_specs
 
 import heatmon_env
 from heatmon_env.scenario import list_configs
-from short_scenarios import short
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "learned.md"
 STEPS = 50
