@@ -3,8 +3,8 @@
 :class:`POISchedule` turns the validated events (:mod:`heatmon_env.scenario_events`) and
 the episode's initial POIs into, per control step ``k``, which slots hold a POI (the
 ``active`` mask), which POI id each holds, where the POIs are, and which appear now (their
-heat starts at their ``xi0``). The world (:class:`heatmon_env.world.World`) applies it at
-``reset`` and after every period; everything here is pure numpy.
+heat starts at their ``xi0``). The world (:class:`heatmon_env.world.World`) calls
+:meth:`POISchedule.apply` at ``reset`` and after every period; everything here is numpy.
 
 Discretisation: an add or a removal at ``t`` takes effect at step ``ceil(t / control_dt)``
 (:func:`heatmon_env.scenario_events.event_step`); a moving POI's position is evaluated on
@@ -15,6 +15,7 @@ agents observe at ``t_k`` is what the heats are integrated with).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -109,6 +110,16 @@ class POISchedule:
         l_max[~placed] = float(np.hypot(*self.area))  # a slot no POI uses
         st = self.state(0, slot_xy)
         return st.xy, np.where(st.active, self.xi0[np.maximum(st.ids, 0)], 0.0), l_max
+
+    def apply(self, world: Any) -> None:
+        """Apply the events of ``world.steps`` to a :class:`heatmon_env.world.World`: the
+        mask and POI ids, the positions, a new POI's heat from its ``xi0``; an absent POI has
+        heat 0 and weighs 0 in the cost (``World.set_pois``)."""
+        st = self.state(world.steps, world.poi_xy)
+        xi = np.where(st.appear, self.xi0[np.maximum(st.ids, 0)], world.xi)
+        xi[~st.active] = 0.0
+        world.xi, world.poi_active, world.poi_ids = xi, st.active, st.ids
+        world.set_pois(st.xy, world.xi0, world.gains)
 
     def position(self, i: int, t: float) -> F:
         """Position of POI ``i`` at time ``t``: its place, or on its path (linear)."""

@@ -305,8 +305,8 @@ class World:
         self.control_points = bezier.hold(self.team.p)  # Algorithm 1, line 1
         self.t = 0.0
         self.steps = 0
-        if self.schedule is not None:
-            self.apply_events()
+        if self.schedule is not None:  # POIs that come and go: this step's events
+            self.schedule.apply(self)
 
     def set_pois(self, poi_xy: F, xi0: F, gains: F) -> None:
         """Set the episode's POI centres (M, 2), initial heats (M,) and heat gains (6, M)
@@ -360,19 +360,9 @@ class World:
             st.min_distance[kd] = min(st.min_distance[kd], res.min_distance[kd])
         self.t = (self.steps + 1) * self.scenario.control_dt
         self.steps += 1
-        if self.schedule is not None:
-            self.apply_events()
+        if self.schedule is not None:  # POIs that come and go: this step's events
+            self.schedule.apply(self)
         return res
-
-    def apply_events(self) -> None:
-        """The POI events of the current step (:mod:`heatmon_env.events`): the mask, the
-        positions, a new POI's heat from its ``xi0``; an absent POI has heat 0 and no cost."""
-        st = self.schedule.state(self.steps, self.poi_xy)
-        xi = np.where(st.appear, self.schedule.xi0[np.maximum(st.ids, 0)], self.xi)
-        xi[~st.active] = 0.0
-        self.xi = xi
-        self.poi_active, self.poi_ids = st.active, st.ids
-        self.set_pois(st.xy, self.xi0, self.gains)
 
     def _step_fused(self, cp: F) -> StepResult | None:
         """The period in one call; None (nothing changed) when some QP needs OSQP."""
