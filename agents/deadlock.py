@@ -258,7 +258,8 @@ class DeadlockMonitor:
         xi, h : (M,) arrays
             The heats the robot sees and the weights of H (cost ``sum h_i xi_i^2``).
         priority : (M,) array, optional
-            Ranks the detour targets (highest first); ``h xi^2`` by default.
+            Ranks the detour targets (highest first); ``h xi^2`` by default; ``-inf``
+            excludes a POI (an empty slot under POI events).
         poi_xy : (M, 2) array, optional
             The POI centres when they may change (an escape in progress then ends).
         intent : float
@@ -307,6 +308,7 @@ class DeadlockMonitor:
         ok[self.reach > self.radius] = False  # no point of its coverage disc is reachable
         ok[list(self._tried)] = False
         ok[dist <= self.radius] = False  # covered already: not a detour
+        ok &= priority > -np.inf  # a POI ranked -inf (absent, POI events) is never a target
         cand = np.flatnonzero(ok)
         self.target = int(cand[np.argmax(priority[cand])]) if cand.size else None
         self._blocked = blocked.tolist()

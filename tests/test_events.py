@@ -308,3 +308,18 @@ def test_campaign_run_counts_pois_over_their_lifetimes():
     assert row.ok and row.T_o == pytest.approx(want.T_o) and row.T_f == pytest.approx(want.T_f)
     other = run_one(CampaignTask(**{**task.as_dict(), "metrics": "heatmon_env.metrics:covered"}))
     assert not other.ok and "cannot count POIs over their lifetimes" in other.error
+
+
+def test_deadlock_escape_never_targets_an_absent_poi():
+    from agents.deadlock import DeadlockConfig, DeadlockMonitor
+
+    # zone over POI 0; POI 2 is the hottest but its slot is empty (ranked -inf): POI 1 instead
+    pois = [[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]]
+    mon = DeadlockMonitor(DeadlockConfig(mode="escape", window=1.0), pois, radius=0.5,
+                          zones=[((0.0, 0.0), 1.0)])
+    xi, h = np.array([20.0, 2.0, 50.0]), np.ones(3)
+    for k in range(21):  # stalled at the zone's edge, cost rising
+        rank = np.where([True, True, False], h * xi**2, -np.inf)
+        mon.update(0.05 * k, [0.0, -1.05], [0.0, 0.0], xi * (1 + 0.01 * k), h,
+                   priority=rank, intent=0.3)
+    assert mon.stats.detections == 1 and mon.target == 1

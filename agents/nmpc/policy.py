@@ -282,8 +282,12 @@ class NMPCPolicy(Policy):
         st = pr.structure
         t0 = time.perf_counter()
         c0 = time.thread_time()
+        active = info.get("poi_active")  # POI events: an absent POI is no detour target
+        rank = None if active is None or np.all(active) else np.where(
+            active, self._h * np.asarray(info["xi"], float) ** 2, -np.inf)
         self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
-                                           info["xi"], self._h, poi_xy=info["poi_xy"],
+                                           info["xi"], self._h, priority=rank,
+                                           poi_xy=info["poi_xy"],
                                            intent=planned_speed(info, st.horizon))
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)

@@ -278,7 +278,8 @@ class PTFPolicy(Policy):
         # H's weights for the stall's cost; unit ones for a POI set other than the scenario's
         h = self._h if self._h.shape == xi.shape else np.ones(xi.shape)
         weights = self._monitor.update(float(info["t"]), p, info["velocity"], xi,
-                                       h, priority=self.w, poi_xy=poi_xy,
+                                       h, priority=self.w if self._active is None else
+                                       np.where(self._active, self.w, -np.inf), poi_xy=poi_xy,
                                        intent=planned_speed(info, self._horizon))
         g = self._monitor.target
         if g is None:
