@@ -26,8 +26,8 @@ from numpy.typing import NDArray
 from .robots import Team, saturate
 from .scenario import Scenario
 
-__all__ = ["ABSENT_POSITION", "Battery", "charge", "in_station", "mask_absent", "uav_drain",
-           "ugv_drain"]
+__all__ = ["ABSENT_POSITION", "Battery", "charge", "in_station", "mask_absent", "period_hooks",
+           "uav_drain", "ugv_drain"]
 
 F = NDArray[np.float64]
 #: where an absent robot is parked [m]: far enough that exp(-l^2 / (2 sigma^2)) is 0
@@ -212,6 +212,28 @@ def mask_absent(measured: dict[str, F], pairs: NDArray[np.int64], n_zones: int,
     if "no_fly" in out:
         out["no_fly"] = np.where(np.repeat(present, n_zones, axis=1), out["no_fly"], np.inf)
     return out
+
+
+def period_hooks(battery: Battery | None, n_sub: int, t0: float,
+                 dt: float) -> _Period | _NoPeriod:
+    """The hooks of one control period run step by step; no-ops without batteries."""
+    return battery.period(n_sub, t0, dt) if battery is not None else _NoPeriod()
+
+
+class _NoPeriod:
+    """No batteries: the step-by-step period as it is."""
+
+    def before(self, u: F) -> None:
+        pass
+
+    def inputs(self, u: F) -> F:
+        return u
+
+    def after(self, k: int, u: F, mid: F) -> None:
+        pass
+
+    def measured(self, measured: dict[str, F], monitor) -> dict[str, F]:
+        return measured
 
 
 class _Period:

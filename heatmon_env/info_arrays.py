@@ -53,6 +53,7 @@ class AgentArrayInfo(TypedDict):
     xi: F  #: (M,) the heats it acts on (ground station's, or its consensus estimate)
     xi_error: F  #: (M,) ``xi`` minus the true heats (evaluation only)
     poi_xy: F  #: (M, 2)
+    poi_active: I64  #: (M,) 1 where a POI slot holds a POI (all 1 without ``events``)
     control_points: F  #: (4, 3) own curve issued at the last period
     cost: F  #: () unscaled integral of xi^T H xi over the last period
     invalid_actions: I64  #: () this episode's invalid actions of the agent

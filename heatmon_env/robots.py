@@ -257,3 +257,11 @@ class BufferedFunction:
         self._setup()
         for a, v in zip(self.args, state["args"]):
             a[:] = v
+
+
+def _unpack(z: ca.SX, shapes: list[tuple[int, int]]) -> list[ca.SX]:
+    out, off = [], 0
+    for r, c in shapes:
+        out.append(ca.reshape(z[off:off + r * c], r, c))
+        off += r * c
+    return out

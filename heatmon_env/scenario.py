@@ -41,6 +41,8 @@ Layout (the packaged ``single_uav`` is a complete example)::
     robots:
       - {name: uav_0, kind: uav, start: [x, y, z], ...}
     no_fly_zones: [{center: [x, y], radius: d}]
+    events: {max_pois: 6, add: [...], remove: [...], move: [...]}   # optional,
+                                          # heatmon_env.scenario_events
 """
 
 from __future__ import annotations
@@ -75,6 +77,7 @@ from .scenario_checks import (
 )
 from .scenario_comms import Communication, CommunicationField
 from .scenario_energy import Energy, check_energy
+from .scenario_events import Events, check_events
 from .scenario_parts import (
     Area,
     HeatGains,
@@ -90,6 +93,7 @@ from .scenario_parts import (
 
 __all__ = [
     "Area",
+    "Events",
     "HeatGains",
     "NMPCConfig",
     "NoFlyZone",
@@ -225,12 +229,20 @@ class Scenario(_Strict):
     no_fly_zones: list[NoFlyZone] = Field(default_factory=list)
     communication: CommunicationField = Field(  # scenario_comms; dumped only when not default
         default_factory=Communication, exclude_if=lambda c: c == Communication())
+    events: Events | None = Field(  # scenario_events: POIs added, moved, removed
+        default=None, exclude_if=lambda e: e is None)
     energy: Energy | None = Field(default=None, exclude_if=lambda e: e is None)  # batteries
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
         check_times(self.control_dt, self.physics_dt, self.horizon, self.duration)
-        check_heat(self.heat, self.pois)
+        if self.events is not None:
+            if self.communication.heat_map != "ground_station":
+                raise ValueError("events: supported with communication.heat_map:"
+                                 " ground_station only")
+            check_events(self.events, self.pois.count, self.area, self.no_fly_zones,
+                         self.duration, self.control_dt, self.pois.positions)
+        check_heat(self.heat, self.pois, self.poi_slots)
         check_heat_bounds(self.heat, self.pois, self.duration)
         check_pois(self.pois, self.area, self.no_fly_zones)
         for j, r in enumerate(self.robots):
@@ -251,6 +263,14 @@ class Scenario(_Strict):
     def n_substeps(self) -> int:
         """Physics steps per control period."""
         return round(self.control_dt / self.physics_dt)
+
+    @property
+    def poi_slots(self) -> int:
+        """POI slots of the world and the observation: ``M``, or ``M_max`` with events."""
+        ev = self.events
+        if ev is None:
+            return self.pois.count
+        return ev.max_pois if ev.max_pois is not None else self.pois.count + len(ev.add)
 
     @property
     def n_steps(self) -> int:

@@ -26,9 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import bezier
-from .energy import Battery
+from .energy import Battery, period_hooks
+from .events import POISchedule
 from .heat import l_max_for_area, rk4_heats_casadi
-from .robots import BufferedFunction, Team, double_integrator, saturate, uav_tracking_law
+from .robots import BufferedFunction, Team, _unpack, double_integrator, saturate, uav_tracking_law
 from .safety import SafetyFilter
 from .safety.monitor import Monitor
 from .scenario import Scenario, resolve_pois
@@ -60,14 +61,6 @@ def _heat_period(xi0: ca.SX, pos_at, poi: ca.SX, g: ca.SX, hw: ca.SX, m: int, n:
         cost = cost + 0.5 * dt * (c_prev + c)  # trapezoid of xi^T H xi
         c_prev = c
     return xi, cost
-
-
-def _unpack(z: ca.SX, shapes: list[tuple[int, int]]) -> list[ca.SX]:
-    out, off = [], 0
-    for r, c in shapes:
-        out.append(ca.reshape(z[off:off + r * c], r, c))
-        off += r * c
-    return out
 
 
 @functools.lru_cache(maxsize=64)
@@ -253,7 +246,7 @@ class World:
         self.safety = SafetyFilter(scenario, self.team)
         self.monitor = Monitor(scenario, self.team.is_uav)
         self.use_safety = self.safety.n_var > 0
-        self.m = scenario.pois.count
+        self.m = scenario.poi_slots  # M, or M_max slots with events
         self.n = self.team.n
         self.n_sub = scenario.n_substeps
         self.dt = scenario.physics_dt
@@ -261,8 +254,7 @@ class World:
         self._heat = BufferedFunction(build_heat_integrator(self.m, self.n, self.n_sub, self.dt))
         # only UAVs: the whole period is one fused function (safety layer included; a
         # period in which some QP needs OSQP is repeated step by step), built on first use
-        #: batteries (``energy:`` section, :mod:`heatmon_env.energy`): periods step by step
-        self.battery = Battery.of(scenario, self.team, self.safety)
+        self.battery = Battery.of(scenario, self.team, self.safety)  # energy: step by step
         self._fused = self.team.ugv.size == 0 and self.battery is None
         self._period_fn: BufferedFunction | None = None
         self._tail = np.zeros(9 * self.m)
@@ -277,14 +269,21 @@ class World:
         self.control_points = np.zeros((self.n, 4, 3))
         self.t = 0.0
         self.steps = 0
+        # POIs that come and go (heatmon_env.events): which slots hold a POI, its id
+        self.poi_active = np.ones(self.m, bool)
+        self.poi_ids = np.arange(self.m)
+        self.schedule = POISchedule(scenario) if scenario.events is not None else None
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the episode's POIs (if random), put robots at their starts, time at 0."""
         sc = self.scenario
         poi_xy, xi0 = resolve_pois(sc, rng)
         hg = sc.heat
-        l_max = hg.l_max if hg.l_max is not None else l_max_for_area(
-            poi_xy, sc.area.lx, sc.area.ly)
+        if self.schedule is not None:  # slots: initial POIs, then room for the adds
+            poi_xy, xi0, l_slot = self.schedule.start(poi_xy, xi0)
+        l_max = hg.l_max if hg.l_max is not None else (
+            l_slot if self.schedule is not None else l_max_for_area(poi_xy, sc.area.lx,
+                                                                    sc.area.ly))
         gains = np.zeros((6, self.m))
         for i, v in enumerate((hg.k_r, hg.k_d, hg.k_sigma, hg.sigma_min, hg.sigma_max, l_max)):
             gains[i] = np.broadcast_to(np.asarray(v, float), (self.m,))
@@ -302,6 +301,8 @@ class World:
         self.control_points = bezier.hold(self.team.p)  # Algorithm 1, line 1
         self.t = 0.0
         self.steps = 0
+        if self.schedule is not None:  # POIs that come and go: this step's events
+            self.schedule.apply(self)
 
     def set_pois(self, poi_xy: F, xi0: F, gains: F) -> None:
         """Set the episode's POI centres (M, 2), initial heats (M,) and heat gains (6, M)
@@ -311,7 +312,8 @@ class World:
         self.xi0 = np.array(xi0, dtype=float)
         self.gains = np.array(gains, dtype=float)
         n_pos = 2 * self.n * (2 * self.n_sub + 1)
-        self._tail = np.concatenate([self.poi_xy.ravel(), self.gains.T.ravel(), self.h_weights])
+        h = self.h_weights * self.poi_active  # an absent POI costs nothing
+        self._tail = np.concatenate([self.poi_xy.ravel(), self.gains.T.ravel(), h])
         z = self._heat.args[0]
         z[self.m + n_pos:] = self._tail
         if self._period_fn is not None:
@@ -358,6 +360,8 @@ class World:
             st.min_distance[kd] = min(st.min_distance[kd], res.min_distance[kd])
         self.t = (self.steps + 1) * self.scenario.control_dt
         self.steps += 1
+        if self.schedule is not None:  # POIs that come and go: this step's events
+            self.schedule.apply(self)
         return res
 
     def _step_fused(self, cp: F) -> StepResult | None:
@@ -413,22 +417,19 @@ class World:
         ends = self._ends
         if self.use_safety:
             before = safety.stats.per_robot_interventions.copy()
-        ep = self.battery.period(self.n_sub, self.t, self.dt) if self.battery else None
+        ep = period_hooks(self.battery, self.n_sub, self.t, self.dt)  # batteries: energy.py
         for k in range(self.n_sub):
             u = team.track(p_ref[k], v_ref[k], a_ref[k])
-            if ep:
-                ep.before(u)
+            ep.before(u)
             if self.use_safety:
                 u, h = safety.filter_rows(u)
                 h_min = h.copy() if h_min is None else np.minimum(h_min, h, out=h_min)
-            mid = team.integrate(ep.inputs(u) if ep else u, self.dt)
-            if ep:  # drain / charge, measure, then remove the depleted
-                ep.after(k, u, mid)
+            mid = team.integrate(ep.inputs(u), self.dt)
+            ep.after(k, u, mid)  # drain / charge, measure, then remove the depleted
             pos[2 * k + 1] = mid[:, :2]
             pos[2 * k + 2] = team.p[:, :2]
             ends[k] = team.p
-        measured = monitor.measure(ends)  # the true states, every physics step
-        for kd, d in (ep.measured(measured, monitor) if ep else measured).items():
+        for kd, d in ep.measured(monitor.measure(ends), monitor).items():  # true states
             d_min[kd] = float(d.min())
             n_viol[kd] = int(np.count_nonzero(monitor.violated(kd, d)))
         if self.use_safety:

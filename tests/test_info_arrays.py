@@ -7,6 +7,7 @@ import typing
 
 import numpy as np
 import pytest
+from short_scenarios import short
 
 import heatmon_env
 from agents.ptf import PTFPolicy
@@ -21,7 +22,7 @@ STRUCTURED = set(typing.get_type_hints(AgentInfo)) | {"invalid_actions"}
 
 def _pair(name: str, steps: int, seed: int = 3):
     """(arrays infos, structured infos) of two envs stepped with the same actions."""
-    envs = [heatmon_env.parallel_env(name, duration=0.05 * steps, info_mode=mode)
+    envs = [heatmon_env.parallel_env(short(name, 0.05 * steps), info_mode=mode)
             for mode in ("arrays", "structured")]
     rng = np.random.default_rng(seed)
     out = [[env.reset(seed=seed)[1] for env in envs]]

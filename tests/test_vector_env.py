@@ -17,8 +17,8 @@ from heatmon_env.vector.barriers import BatchBarriers
 from heatmon_env.vector.compiled_period import MappedPeriod
 from heatmon_env.world import World
 
-REFUSED = {"three_uav_consensus",  # communication other than the ideal ground station
-           "three_uav_battery"}  # batteries (docs/extensions.md)
+# communication other than the ideal ground station; POIs that come and go; batteries
+REFUSED = {"three_uav_consensus", "single_uav_events", "three_uav_battery"}
 
 
 def _with_safety(name: str) -> bool:

@@ -198,6 +198,9 @@ class NMPCPolicy(Policy):
         p[sl["xi0"]] = info["xi"]
         np.multiply(self._h, self._poi_w, out=p[sl["h"]])  # H as the deadlock escape sees it
         p[sl["poi"]] = np.ravel(info["poi_xy"])
+        active = info.get("poi_active")  # an absent POI's heat term weighs 0 (events)
+        if active is not None:
+            np.multiply(p[sl["h"]], active, out=p[sl["h"]])
         if st.n_others:  # the others' curves, scenario order (either info view)
             others = others_array(info, "control_points")[:, :, :2]
             basis = pr.formulation.others_basis
@@ -279,8 +282,12 @@ class NMPCPolicy(Policy):
         st = pr.structure
         t0 = time.perf_counter()
         c0 = time.thread_time()
+        active = info.get("poi_active")  # POI events: an absent POI is no detour target
+        rank = None if active is None or np.all(active) else np.where(
+            active, self._h * np.asarray(info["xi"], float) ** 2, -np.inf)
         self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
-                                           info["xi"], self._h, poi_xy=info["poi_xy"],
+                                           info["xi"], self._h, priority=rank,
+                                           poi_xy=info["poi_xy"],
                                            intent=planned_speed(info, st.horizon))
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)
