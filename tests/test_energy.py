@@ -187,9 +187,10 @@ def test_observations_without_an_energy_section_keep_their_layout(name):
     assert sc.energy is None and "energy" not in sc.model_dump()
     env = heatmon_env.parallel_env(sc)
     obs, infos = env.reset(seed=0)
-    n, m = len(sc.robots), sc.pois.count
-    for a in env.possible_agents:
-        assert env.observation_space(a).shape == (9 + 3 * m + 15 * (n - 1),)
+    n, m = len(sc.robots), env.n_pois  # POI slots (with events: M_max)
+    size = 9 + 3 * m + 15 * (n - 1) if sc.events is None else env._obs_plus.shape[1]
+    for a in env.possible_agents:  # (POI events have their own layout, with nothing added)
+        assert env.observation_space(a).shape == (size,)
         assert obs[a].shape == env.observation_space(a).shape
         assert not [k for k in infos[a] if "battery" in k or k.endswith("_energy")]
         assert "battery" not in env.structured_infos[a]
