@@ -84,7 +84,7 @@ def test_max_pois_counts_slot_reuse():
 def test_every_packaged_config_without_events_keeps_its_observation_size():
     for name in list_configs():
         sc = load_scenario(name)
-        if sc.events is not None:
+        if sc.events is not None or sc.energy is not None:  # batteries append N entries
             continue
         env = heatmon_env.parallel_env(name)
         m, n = sc.pois.count, len(sc.robots)
