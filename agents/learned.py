@@ -28,6 +28,7 @@ from heatmon_env.info import AgentInfo
 from .base import Policy, register_policy
 from .rl.action_map import ActionMap
 from .rl.obs_normalization import OBS_NORMALIZATION, ObsNormalization
+from .rl.observation import drop_time_feature
 
 __all__ = ["LearnedPolicy", "UntrustedModelError"]
 
@@ -186,7 +187,10 @@ class LearnedPolicy(Policy):
         self._held, self._calls = None, 0
 
     def normalize(self, observation: Any) -> NDArray[np.float32]:
-        """The observation as the network saw it in training (VecNormalize, frozen)."""
+        """The observation as the network saw it in training (``t / T`` dropped if it was,
+        then VecNormalize's statistics, frozen)."""
+        if not self.train_config.get("time_feature", True):
+            observation = drop_time_feature(observation)
         if self._norm is None:
             return np.asarray(observation, dtype=np.float32)
         return self._norm(observation)

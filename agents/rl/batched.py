@@ -20,6 +20,7 @@ from heatmon_env import bezier
 from heatmon_env.scenario import Scenario
 
 from .action_map import ACTION_MODES, ActionMap
+from .observation import drop_time_feature
 
 __all__ = ["NormalizedActionVecEnv", "make_batched_vec_env"]
 
@@ -38,15 +39,20 @@ class NormalizedActionVecEnv(VecEnvWrapper):
         Control periods per decision: the action is applied (re-read from the current
         state) for ``action_hold`` periods and the rewards are summed. The episode length
         must be a multiple of it, so every copy's episode ends on a decision.
+    time_feature : bool
+        Keep the observation's ``t / T`` entry; False sets it to 0 in every observation the
+        learner sees (:func:`agents.rl.observation.drop_time_feature`), the env's layout
+        unchanged.
     """
 
-    def __init__(self, venv: VecEnv, action_hold: int = 1) -> None:
+    def __init__(self, venv: VecEnv, action_hold: int = 1, time_feature: bool = True) -> None:
         batch = venv.batch
         mode = batch.action_mode
         if mode not in ACTION_MODES:
             raise ValueError(f"action_mode: must be one of {ACTION_MODES}, got {mode!r}")
         self.batch = batch
         self.action_hold = int(action_hold)
+        self.time_feature = bool(time_feature)
         n_steps = batch.scenario.n_steps
         if self.action_hold < 1 or n_steps % self.action_hold:
             raise ValueError(f"action_hold: must be >= 1 and divide the episode's {n_steps}"
@@ -73,8 +79,11 @@ class NormalizedActionVecEnv(VecEnvWrapper):
                              (p + a[..., 3:] * reach)[:, :, None]], axis=2)
         return cp.astype(np.float32).reshape(B * n, 12)
 
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        return obs if self.time_feature else drop_time_feature(obs)
+
     def reset(self) -> np.ndarray:
-        return self.venv.reset()
+        return self._obs(self.venv.reset())
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
@@ -86,12 +95,17 @@ class NormalizedActionVecEnv(VecEnvWrapper):
             total += rew
             if done.any():  # every copy ends on a decision (n_steps % action_hold == 0)
                 break
-        return obs, total, done, infos
+        if not self.time_feature:
+            for info in infos:
+                if "terminal_observation" in info:
+                    info["terminal_observation"] = drop_time_feature(info["terminal_observation"])
+        return self._obs(obs), total, done, infos
 
 
 def make_batched_vec_env(config: str | Path | dict | Scenario, n_copies: int,
                          action_mode: str = "velocity", action_hold: int = 1,
-                         monitor: bool = True, **overrides: Any) -> VecEnv:
+                         monitor: bool = True, time_feature: bool = True,
+                         **overrides: Any) -> VecEnv:
     """The SB3 vector env of a shared-parameter policy on the batched env.
 
     Slot ``e N + j`` is agent ``j`` of copy ``e``; ``venv.seed(s)`` before ``reset()``
@@ -99,7 +113,7 @@ def make_batched_vec_env(config: str | Path | dict | Scenario, n_copies: int,
     """
     venv: VecEnv = NormalizedActionVecEnv(
         heatmon_env.vector_env(config, int(n_copies), action_mode=action_mode, **overrides),
-        action_hold=action_hold)
+        action_hold=action_hold, time_feature=time_feature)
     if monitor:
         venv = VecMonitor(venv)
     return venv

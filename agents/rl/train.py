@@ -139,6 +139,12 @@ def train(
     action_hold: int = 1,
     net_arch: list[int] | None = None,
     norm_obs: bool = True,
+    time_feature: bool = True,
+    heat_eval_episodes: int = 0,
+    heat_eval_freq: int | None = None,
+    heat_eval_seed: int | None = None,
+    keep: str = "last",
+    ent_coef: float = 0.0,
 ) -> Path:
     """Train a shared-parameter policy and save it to ``out``.
 
@@ -188,6 +194,19 @@ def train(
         Hidden layer sizes of the policy and value networks (SB3's default: [64, 64]).
     norm_obs : bool
         Standardise observations with running statistics (``VecNormalize``).
+    time_feature : bool
+        Keep the observation's ``t / T`` entry (batched env only); False sets it to 0 for
+        the learner and, through ``train_config.json``, for ``LearnedPolicy``.
+    heat_eval_episodes : int
+        Held-out evaluation by the heat cost (batched env only, :mod:`.heat_eval`): this
+        many copies seeded ``heat_eval_seed`` (default ``seed + 20_000``) over the
+        scenario's own duration (not ``duration``), every ``heat_eval_freq`` env steps
+        (default ``eval_freq``); 0 turns it off.
+    keep : {"last", "best"}
+        The model written to ``out``: the last one, or the one of the lowest held-out
+        heat cost (needs ``heat_eval_episodes > 0``).
+    ent_coef : float
+        PPO's entropy bonus.
 
     Returns
     -------
@@ -205,12 +224,19 @@ def train(
     if not vector and int(action_hold) != 1:
         raise ValueError("action_hold: needs the batched env (vector=True)")
     _check_args(algo, timesteps, n_envs, duration)
+    if not vector and (not time_feature or heat_eval_episodes):
+        raise ValueError("time_feature=False and heat_eval_episodes: need the batched env"
+                         " (vector=True)")
+    if keep not in ("last", "best") or (keep == "best" and not heat_eval_episodes):
+        raise ValueError(f"keep: must be 'last' or 'best' (with heat_eval_episodes > 0),"
+                         f" got {keep!r}")
     if action_mode not in ACTION_MODES:
         raise ValueError(f"action_mode: must be one of {ACTION_MODES}, got {action_mode!r}")
     ov = dict(overrides or {})
     if duration is not None:
         ov["duration"] = float(duration)
     scenario = load_scenario(config, **ov)
+    eval_scenario = load_scenario(config, **{k: v for k, v in ov.items() if k != "duration"})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log_dir = Path(log_dir) if log_dir is not None else out
@@ -221,8 +247,10 @@ def train(
     if vector:
         from .batched import make_batched_vec_env
 
-        venv = make_batched_vec_env(scenario, n_envs, action_mode, action_hold)
-        eval_env = make_batched_vec_env(scenario, 1, action_mode, action_hold)
+        venv = make_batched_vec_env(scenario, n_envs, action_mode, action_hold,
+                                    time_feature=time_feature)
+        eval_env = make_batched_vec_env(scenario, 1, action_mode, action_hold,
+                                        time_feature=time_feature)
     else:
         venv = make_vec_env(scenario, n_envs=n_envs, action_mode=action_mode,
                             subprocess=subprocess)
@@ -244,7 +272,7 @@ def train(
                 model = PPO("MlpPolicy", venv, n_steps=n_steps,
                             batch_size=int(batch_size or 256), learning_rate=learning_rate,
                             gamma=gamma, gae_lambda=0.95, n_epochs=10, clip_range=0.2,
-                            ent_coef=0.0, seed=seed, verbose=0, device="cpu",
+                            ent_coef=ent_coef, seed=seed, verbose=0, device="cpu",
                             policy_kwargs=policy_kwargs,
                             tensorboard_log=str(log_dir / "tb"))
             else:
@@ -263,6 +291,17 @@ def train(
                              best_model_save_path=str(log_dir / "eval"),
                              log_path=str(log_dir / "eval"), verbose=0),
             ]
+            heat_eval = None
+            if heat_eval_episodes:
+                from .heat_eval import heat_eval_callback
+
+                heat_eval = heat_eval_callback(
+                    eval_scenario, log_dir, n_episodes=heat_eval_episodes,
+                    eval_freq=max(1, int(heat_eval_freq or eval_freq) // slots),
+                    seed=seed + 20_000 if heat_eval_seed is None else heat_eval_seed,
+                    action_mode=action_mode, action_hold=action_hold,
+                    time_feature=time_feature, duration=None)
+                callbacks.append(heat_eval)
             if progress_bar:
                 callbacks.append(_progress_callback(int(timesteps)))
             if limiter is not None:
@@ -271,9 +310,18 @@ def train(
             model.learn(total_timesteps=int(timesteps), callback=callbacks, tb_log_name=algo,
                         progress_bar=False)
             wall = time.perf_counter() - t0
-            model.save(out / "model.zip")
-            venv.save(str(out / "vecnormalize.pkl"))  # for resuming training (a pickle)
-            ObsNormalization.from_vecnormalize(venv).save(out / OBS_NORMALIZATION)
+            last = out if keep == "last" else log_dir / "last"
+            last.mkdir(parents=True, exist_ok=True)
+            model.save(last / "model.zip")
+            venv.save(str(last / "vecnormalize.pkl"))  # for resuming training (a pickle)
+            ObsNormalization.from_vecnormalize(venv).save(last / OBS_NORMALIZATION)
+            if keep == "best":
+                import shutil
+
+                for name in ("model.zip", OBS_NORMALIZATION):
+                    if (log_dir / "best" / name).exists():
+                        shutil.copyfile(log_dir / "best" / name, out / name)
+                (out / "vecnormalize.pkl").unlink(missing_ok=True)  # not the kept model's
     finally:
         venv.close()
         eval_env.close()
@@ -303,6 +351,15 @@ def train(
         "action_hold": int(action_hold),
         "net_arch": list(net_arch) if net_arch else None,
         "norm_obs": bool(norm_obs),
+        "time_feature": bool(time_feature),
+        "ent_coef": ent_coef,
+        "batch_size": int(batch_size or 256),
+        "keep": keep,
+        "heat_eval": None if heat_eval is None else {
+            "episodes": heat_eval.log.n_episodes, "seed": heat_eval.log.seed,
+            "duration": eval_scenario.duration, "best_steps": heat_eval.log.best_steps,
+            "best_heat_cost_mean": heat_eval.log.best_mean,
+            "steps": heat_eval.log.steps, "heat_cost_mean": heat_eval.log.mean},
         # the run stopped by the time limit equals the run with --timesteps set to this (PPO)
         "timesteps_updated": int(limiter.completed) if limiter is not None
         and model.num_timesteps < int(timesteps) else int(model.num_timesteps),

@@ -9,9 +9,17 @@ from typing import Any
 import yaml
 
 import agents.rl.train as _train
+from agents.rl.presets import PRESETS
 from agents.rl.train import ALGOS, train
 
 __all__ = ["register"]
+
+#: options a preset may set, with the value when neither the preset nor the command does
+_DEFAULTS: dict[str, Any] = {
+    "n_envs": None, "action_hold": 1, "net_arch": None, "norm_obs": True, "duration": None,
+    "norm_reward": True, "gamma": 0.99, "time_feature": True, "heat_eval_episodes": 0,
+    "heat_eval_freq": None, "keep": "last", "n_steps": None, "batch_size": None,
+}
 
 
 def _parse_override(text: str) -> tuple[str, Any]:
@@ -21,18 +29,25 @@ def _parse_override(text: str) -> tuple[str, Any]:
     return key, yaml.safe_load(val)
 
 
+def _options(args: argparse.Namespace) -> dict[str, Any]:
+    """The preset's values, overridden by every option given on the command line."""
+    preset = PRESETS[args.preset] if args.preset else {}
+    opts = {}
+    for key, default in _DEFAULTS.items():
+        given = getattr(args, key, None)
+        opts[key] = given if given is not None else preset.get(key, default)
+    return opts
+
+
 def _run(args: argparse.Namespace) -> int:
-    out = train(args.config, args.algo, args.timesteps, args.seed, args.out, n_envs=args.n_envs,
-                duration=args.duration, action_mode=args.action_mode, log_dir=args.log_dir,
-                norm_reward=args.norm_reward, eval_freq=args.eval_freq,
+    out = train(args.config, args.algo, args.timesteps, args.seed, args.out,
+                action_mode=args.action_mode, log_dir=args.log_dir, eval_freq=args.eval_freq,
                 checkpoint_freq=args.checkpoint_freq, progress_bar=not args.no_progress,
-                gamma=args.gamma, time_limit=None if args.time_limit is None
-                else 60.0 * args.time_limit,
-                overrides=dict(args.set or []), vector=args.vector,
-                action_hold=args.action_hold, net_arch=args.net_arch, norm_obs=args.norm_obs)
+                time_limit=None if args.time_limit is None else 60.0 * args.time_limit,
+                overrides=dict(args.set or []), vector=args.vector, **_options(args))
     meta = json.loads((out / "train_config.json").read_text())
     print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
-          f"{meta['env_steps_per_s']:.0f} env steps/s)")
+          f"{meta['env_steps_per_s']:.0f} env steps/s, kept: {meta['keep']})")
     return 0
 
 
@@ -46,25 +61,38 @@ def register(subparsers: Any) -> None:
     p.add_argument("--timesteps", type=int, required=True, help="total env steps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="output directory (model.zip, ...)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="named settings (agents/rl/presets.py); options given override them")
     p.add_argument("--n-envs", type=int, default=None,
                    help="env copies (batched: default 64; SuperSuit: default 2 worker processes)")
     p.add_argument("--vector", action=argparse.BooleanOptionalAction, default=True,
                    help="train on the batched env (default); --no-vector: SuperSuit copies")
-    p.add_argument("--action-hold", type=int, default=1, metavar="K",
-                   help="control periods per decision (batched env)")
+    p.add_argument("--action-hold", type=int, default=None, metavar="K",
+                   help="control periods per decision (batched env; default 1)")
     p.add_argument("--net-arch", type=int, nargs="+", default=None, metavar="UNITS",
                    help="hidden layer sizes of the policy and value networks (default 64 64)")
-    p.add_argument("--norm-obs", action=argparse.BooleanOptionalAction, default=True,
+    p.add_argument("--norm-obs", action=argparse.BooleanOptionalAction, default=None,
                    help="VecNormalize observation standardisation (default on)")
+    p.add_argument("--time-feature", action=argparse.BooleanOptionalAction, default=None,
+                   help="keep t/T in the observation (default on; batched env)")
     p.add_argument("--duration", type=float, default=None, help="training episode length [s]")
     p.add_argument("--action-mode", choices=("velocity", "bezier"), default="velocity")
     p.add_argument("--log-dir", default=None, help="TensorBoard/checkpoints/eval (default OUT)")
-    p.add_argument("--norm-reward", action=argparse.BooleanOptionalAction, default=True,
+    p.add_argument("--norm-reward", action=argparse.BooleanOptionalAction, default=None,
                    help="VecNormalize reward scaling for the learner (default on)")
-    p.add_argument("--gamma", type=float, default=0.99, help="discount factor")
+    p.add_argument("--gamma", type=float, default=None, help="discount factor (default 0.99)")
+    p.add_argument("--n-steps", type=int, default=None, help="PPO rollout length per slot")
+    p.add_argument("--batch-size", type=int, default=None, help="minibatch (default 256)")
     p.add_argument("--time-limit", type=float, default=None, metavar="MIN",
                    help="stop after MIN minutes of wall time")
     p.add_argument("--eval-freq", type=int, default=50_000)
+    p.add_argument("--heat-eval-episodes", type=int, default=None, metavar="N",
+                   help="held-out heat-cost evaluation on N episodes of the scenario's length"
+                   " (batched env; default 0: off)")
+    p.add_argument("--heat-eval-freq", type=int, default=None,
+                   help="env steps between heat-cost evaluations (default --eval-freq)")
+    p.add_argument("--keep", choices=("last", "best"), default=None,
+                   help="model written to OUT: the last, or the best by held-out heat cost")
     p.add_argument("--checkpoint-freq", type=int, default=100_000)
     p.add_argument("--set", type=_parse_override, action="append", metavar="KEY=VALUE",
                    help="scenario override, e.g. --set pois.random.count=7")

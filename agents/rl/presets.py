@@ -1,0 +1,27 @@
+"""Named training settings for :func:`agents.rl.train.train` (``heatmon train --preset``).
+
+``campaign``: the settings that train the shipped ``campaign_scenario`` model
+(docs/learned.md, "The learning ladder"): 64 copies of the batched env, velocity actions
+held for 5 control periods (one decision every 0.25 s), 50 s training episodes with
+``t / T`` removed from the observation (the policy is deployed on 150 s episodes),
+gamma = 0.98 (a horizon of about 50 decisions, 12.5 s), two hidden layers of 128 for
+the policy and the value, PPO rollouts of 64 decisions per copy, minibatch 512,
+observation and reward normalisation, and the model of the lowest mean heat cost on
+16 held-out episodes of the scenario's full length (seeds ``seed + 20000`` ..) kept.
+Explicit arguments override a preset's values.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["PRESETS"]
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "campaign": {
+        "n_envs": 64, "action_hold": 5, "duration": 50.0, "time_feature": False,
+        "gamma": 0.98, "net_arch": [128, 128], "n_steps": 64, "batch_size": 512,
+        "norm_obs": True, "norm_reward": True, "heat_eval_episodes": 16,
+        "heat_eval_freq": 100_000, "keep": "best",
+    },
+}
