@@ -85,9 +85,11 @@ def plot_curve(heat_eval: dict, refs: dict[str, float], path: Path, title: str) 
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     steps = np.array(heat_eval["steps"]) * HOLD  # decisions -> control periods
-    ax.plot(steps, heat_eval["heat_cost_mean"], marker="o", ms=3, label="learned (deterministic)")
-    for (name, val), ls in zip(refs.items(), ("--", ":", "-.", (0, (5, 1)))):
-        ax.axhline(val, ls=ls, color="k", lw=1, label=name)
+    ax.plot(steps, heat_eval["heat_cost_mean"], marker="o", ms=3,
+            label=f"learned (deterministic, {heat_eval['episodes']} held-out episodes)")
+    styles = (("--", "k"), (":", "tab:red"), ("-.", "tab:orange"), ((0, (5, 1)), "tab:green"))
+    for (name, val), (ls, color) in zip(refs.items(), styles):
+        ax.axhline(val, ls=ls, color=color, lw=1.2, label=f"{name} ({val:.3g})")
     ax.set_yscale("log")
     ax.set_xlabel("env steps (control periods, all copies)")
     ax.set_ylabel("mean ∫ξᵀHξ dt, held-out episodes")
@@ -99,7 +101,7 @@ def plot_curve(heat_eval: dict, refs: dict[str, float], path: Path, title: str) 
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rung", type=int, choices=sorted(RUNGS), default=1)
     ap.add_argument("--timesteps", type=int, default=None)
@@ -114,15 +116,28 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--eval-only", action="store_true", help="evaluate the model in --out")
     ap.add_argument("--no-references", action="store_true", help="skip ptf/nmpc")
+    ap.add_argument("--plot-only", action="store_true",
+                    help="redraw the learning curve from --json and exit")
+    ap.add_argument("--heat-eval-freq", type=int, default=None, help="env steps (decisions)")
+    ap.add_argument("--reuse", type=Path, default=None,
+                    help="reference rows of scripts/evaluate_learned.py (JSON) for the seeds")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     rung = RUNGS[args.rung]
     config, n_ep = rung["config"], rung["episodes"]
     out = args.out or Path(f"runs/rl_ladder/{config}")
     js = args.json or out.with_suffix(".json")
+    if args.plot_only:
+        summary = json.loads(js.read_text())
+        plot_curve(summary["heat_eval"], {k: v["mean"] for k, v in summary["eval"].items()
+                                          if k != "learned"}, js.with_suffix(".png"),
+                   f"rung {args.rung}: {config}")
+        return summary
     kw = dict(rung["train"])
     if args.net_arch:
         kw["net_arch"] = args.net_arch
+    if args.heat_eval_freq:
+        kw["heat_eval_freq"] = args.heat_eval_freq
     wall = None
     if not args.eval_only:
         t0 = time.perf_counter()
@@ -150,6 +165,11 @@ def main(argv: list[str] | None = None) -> None:
     res = {"learned": ev(learned), "hover": ev(lambda o: np.zeros((o.shape[0], 3), np.float32))}
     if args.rung == 1:
         res["goto"] = ev(goto)
+    elif args.reuse is not None:
+        rows = json.loads(args.reuse.read_text())
+        for name in ("ptf", "nmpc"):
+            by_seed = {r["seed"]: r["cost"] for r in rows if r["controller"] == name}
+            res[name] = [by_seed[s] for s in range(EVAL_SEED, EVAL_SEED + n_ep)]
     elif not args.no_references:
         res.update(reference_costs(config, list(range(EVAL_SEED, EVAL_SEED + n_ep))))
     summary = {
@@ -176,6 +196,7 @@ def main(argv: list[str] | None = None) -> None:
     for k, v in res.items():
         print(f"{k:<30} {np.mean(v):>14.1f} +- {np.std(v):<8.1f} median {np.median(v):.1f}")
     print(f"learned below: {summary['learned_below']} of {n_ep}")
+    return summary
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from heatmon_env.scenario import Scenario
 
 from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
 
-__all__ = ["HeatEvalLog", "heat_cost", "heat_eval_callback"]
+__all__ = ["HeatEvalLog", "heat_cost", "heat_cost_curve", "heat_eval_callback"]
 
 Act = Callable[[NDArray[np.float32]], NDArray[np.float32]]
 
@@ -145,3 +145,26 @@ def heat_eval_callback(scenario: Scenario, save_dir: Path, *, eval_freq: int,
     cb = HeatEval()
     cb.log = log
     return cb
+
+
+def heat_cost_curve(log: HeatEvalLog, action_hold: int, path: str | Path) -> Path | None:
+    """Plot the held-out mean heat cost (and its spread) against the control periods of
+    training; None (and nothing written) when there is no evaluation."""
+    import matplotlib.pyplot as plt
+
+    if not log.steps:
+        return None
+    steps = np.asarray(log.steps) * int(action_hold)
+    costs = np.asarray(log.costs)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, log.mean, marker="o", label=f"mean over {log.n_episodes} held-out episodes")
+    ax.fill_between(steps, costs.min(axis=1), costs.max(axis=1), alpha=0.25, label="min .. max")
+    ax.set_yscale("log")
+    ax.set_xlabel("env steps (control periods, all copies)")
+    ax.set_ylabel("∫ξᵀHξ dt per episode (deterministic)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)

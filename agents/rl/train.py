@@ -286,13 +286,15 @@ def train(
                 CheckpointCallback(save_freq=max(1, int(checkpoint_freq) // slots),
                                    save_path=str(log_dir / "checkpoints"), name_prefix=algo,
                                    save_vecnormalize=True),
-                EvalCallback(eval_env, n_eval_episodes=int(n_eval_episodes),
-                             eval_freq=max(1, int(eval_freq) // slots), deterministic=True,
-                             best_model_save_path=str(log_dir / "eval"),
-                             log_path=str(log_dir / "eval"), verbose=0),
             ]
             heat_eval = None
-            if heat_eval_episodes:
+            if not heat_eval_episodes:  # SB3's evaluation by the return of short episodes
+                callbacks.append(EvalCallback(
+                    eval_env, n_eval_episodes=int(n_eval_episodes),
+                    eval_freq=max(1, int(eval_freq) // slots), deterministic=True,
+                    best_model_save_path=str(log_dir / "eval"),
+                    log_path=str(log_dir / "eval"), verbose=0))
+            else:
                 from .heat_eval import heat_eval_callback
 
                 heat_eval = heat_eval_callback(
@@ -368,7 +370,12 @@ def train(
     }
     par.close()
     (out / "train_config.json").write_text(json.dumps(meta, indent=2))
-    learning_curve(log_dir / "eval" / "evaluations.npz", out / "learning_curve.png")
+    if heat_eval is not None:
+        from .heat_eval import heat_cost_curve
+
+        heat_cost_curve(heat_eval.log, action_hold, out / "learning_curve.png")
+    else:
+        learning_curve(log_dir / "eval" / "evaluations.npz", out / "learning_curve.png")
     return out
 
 
