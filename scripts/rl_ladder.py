@@ -86,13 +86,15 @@ def plot_curve(heat_eval: dict, refs: dict[str, float], path: Path, title: str) 
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     steps = np.array(heat_eval["steps"]) * HOLD  # decisions -> control periods
     ax.plot(steps, heat_eval["heat_cost_mean"], marker="o", ms=3,
-            label=f"learned (deterministic, {heat_eval['episodes']} held-out episodes)")
+            label=f"learned (deterministic, {heat_eval['episodes']} model-selection episodes)")
     styles = (("--", "k"), (":", "tab:red"), ("-.", "tab:orange"), ((0, (5, 1)), "tab:green"))
     for (name, val), (ls, color) in zip(refs.items(), styles):
-        ax.axhline(val, ls=ls, color=color, lw=1.2, label=f"{name} ({val:.3g})")
+        ax.axhline(val, ls=ls, color=color, lw=1.2, label=f"{name} ({val:.3g}, test episodes)")
+    if "hover" in refs:
+        ax.axhline(refs["hover"] / 10, ls=":", color="0.5", lw=1, label="hover / 10")
     ax.set_yscale("log")
     ax.set_xlabel("env steps (control periods, all copies)")
-    ax.set_ylabel("mean ∫ξᵀHξ dt, held-out episodes")
+    ax.set_ylabel("mean ∫ξᵀHξ dt (150 s episodes)")
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="upper right")

@@ -16,7 +16,7 @@ pytest.importorskip("stable_baselines3")
 from agents.base import make_policy  # noqa: E402
 from agents.learned import LearnedPolicy, UntrustedModelError  # noqa: E402
 
-SHIPPED = Path(__file__).resolve().parent.parent / "models" / "ppo_single_uav"
+SHIPPED = Path(__file__).resolve().parent.parent / "models" / "ppo_campaign"
 
 
 class _Payload:

@@ -79,6 +79,7 @@ def test_training_keeps_the_best_held_out_model(tmp_path):
     assert (out / "model.zip").read_bytes() == (logs / "best" / "model.zip").read_bytes()
     assert not (out / "vecnormalize.pkl").exists()  # the last model's, kept in logs/last
     assert (logs / "last" / "vecnormalize.pkl").is_file()
+    assert (out / "learning_curve.png").stat().st_size > 1000  # the heat cost curve
     pol = LearnedPolicy(out)
     o = np.linspace(-1, 1, 12).astype(np.float32)
     o2 = o.copy()

@@ -14,7 +14,7 @@ controllers:
     policy: ptf
     kwargs_file: ptf_tuned.yaml         # written by scripts/tune_ptf.py (V matched at M = 5)
   # a learned policy as a third level:
-  # - {name: learned, policy: "learned:models/ppo_single_uav"}
+  # - {name: learned, policy: "learned:models/ppo_campaign"}
 M: [5, 7, 9]
 replicates: 30
 duration: 150.0
