@@ -16,9 +16,11 @@ from numpy.typing import NDArray
 
 from heatmon_env import bezier
 from heatmon_env.info import AgentInfo
+from heatmon_env.info_arrays import others_array
 from heatmon_env.scenario import NMPCConfig
 
 from ..base import Policy, SolverStats, register_policy
+from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_speed
 from ..validation import validate_options
 from .calls import BufferedCall
 from .formulation import COST_TERMS, control_points
@@ -54,9 +56,10 @@ class NMPCPolicy(Policy):
     flattened (UGV: ``z = 0``). ``c0, c1`` (and ``c2`` with acceleration continuity
     (20)) are fixed by the measured state and the previous curve
     (:func:`heatmon_env.bezier.continuity_points`); the free control points are the
-    decision variables. Read from ``info`` (:class:`heatmon_env.info.AgentInfo`): own
-    ``position``, ``velocity``, ``theta``, ``control_points``, the heats ``xi``, the
-    ``poi_xy`` and the ``control_points`` the ``others`` shared.
+    decision variables. Read from ``info`` (either view: :class:`heatmon_env.info.AgentInfo`
+    or :class:`heatmon_env.info_arrays.AgentArrayInfo`): own ``position``, ``velocity``,
+    ``theta``, ``control_points``, the heats ``xi``, the ``poi_xy`` and the control points
+    the others shared.
 
     ## Cost
     ``min sum_k ||xi_k||_H^2 + J_v (15) + J_u (16)/(31) + J_r (17) + J_z (28)`` subject
@@ -88,11 +91,16 @@ class NMPCPolicy(Policy):
         overriding the agent's
         scenario settings; ``solver_options`` (a dict of CasADi solver options,
         ``ipopt.*`` keys going to Ipopt) is merged into the scenario's.
+    deadlock : agents.deadlock.DeadlockConfig, mapping or bool, optional
+        Stall detection and escape (:mod:`agents.deadlock`): the escape scales the POI
+        weights of H the problem is given (parameters only, the problem is unchanged).
+        Default: detect and count (``stats().extra["deadlock"]``), change nothing.
     """
 
     action_mode = "bezier"
 
     def __init__(self, **options: Any) -> None:
+        self.deadlock = deadlock_config(options.pop("deadlock", None), "NMPCPolicy")
         validate_options(NMPCConfig, "NMPCPolicy", options)
         try:
             options_key(options.get("solver_options") or {})
@@ -133,6 +141,9 @@ class NMPCPolicy(Policy):
         self._p = np.zeros(form.n_p)
         self._p[sl["gains"]] = w.gains.T.ravel()  # column-major (6, m) reshape
         self._p[sl["h"]] = w.h_weights
+        self._h = w.h_weights.copy()
+        self._monitor: DeadlockMonitor = monitor_for(self.deadlock, env)
+        self._poi_w = np.ones(w.m)  # the deadlock escape's POI weights (agents.deadlock)
         self._p[sl["poi"]] = w.poi_xy.ravel()
         # views of the parameter buffer, filled in place by parameters()
         n_stage = 2 * st.n_f + 1
@@ -185,13 +196,13 @@ class NMPCPolicy(Policy):
         np.dot(self._acc_row, prev, out=p[sl["a0"]])  # (20)
         p[sl["theta0"]] = info.get("theta", 0.0)
         p[sl["xi0"]] = info["xi"]
+        np.multiply(self._h, self._poi_w, out=p[sl["h"]])  # H as the deadlock escape sees it
         p[sl["poi"]] = np.ravel(info["poi_xy"])
-        if st.n_others:
-            others = info["others"]
+        if st.n_others:  # the others' curves, scenario order (either info view)
+            others = others_array(info, "control_points")[:, :, :2]
             basis = pr.formulation.others_basis
-            for r, a in enumerate(self._others):
-                cps = np.asarray(others[a]["control_points"], float)[:, :2]
-                np.matmul(basis, cps, out=self._p_others[:, r, :])
+            for r in range(len(self._others)):
+                np.matmul(basis, others[r], out=self._p_others[:, r, :])
         if st.k_r > 0:
             np.matmul(pr.formulation.previous_basis, prev, out=self._p_prev)  # (17)
         return p, prev
@@ -268,6 +279,9 @@ class NMPCPolicy(Policy):
         st = pr.structure
         t0 = time.perf_counter()
         c0 = time.thread_time()
+        self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
+                                           info["xi"], self._h, poi_xy=info["poi_xy"],
+                                           intent=planned_speed(info, st.horizon))
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0
@@ -324,6 +338,8 @@ class NMPCPolicy(Policy):
             "compiled": bool(self.problem.compiled) if self.problem else False,
             "derivatives": self.problem.structure.derivatives if self.problem else None,
             "rti_fallbacks": int(self.rti_fallbacks),
+            "deadlock": self._monitor.stats.as_dict() if self.problem else None,
+            "deadlock_detections": self._monitor.stats.detections if self.problem else 0,
             "success": [bool(s) for s in self._success],
             "cost_terms": {name: [None if t is None else float(t[i]) for t in self._terms]
                            for i, name in enumerate(COST_TERMS)},
