@@ -19,7 +19,8 @@ import rl_ladder
 
 VARIANTS = {
     "baseline (hold 5, gamma 0.98, 128x128, norm_obs)": [],
-    "action hold 1": ["--action-hold", "1"],
+    # evaluations every 50 k decisions of 5 periods: every 250 k of one period
+    "action hold 1": ["--action-hold", "1", "--heat-eval-freq", "250000"],
     "gamma 0.995": ["--gamma", "0.995"],
     "64x64": ["--net-arch", "64", "64"],
     "no observation normalisation": ["--no-norm-obs"],
@@ -39,7 +40,8 @@ def main(argv: list[str] | None = None) -> None:
             continue
         s = rl_ladder.main(["--rung", "2", "--time-limit", str(args.time_limit),
                             "--out", str(args.out / f"v{i}"), "--no-references",
-                            "--heat-eval-freq", "50000", *extra])
+                            *(["--heat-eval-freq", "50000"] if "--heat-eval-freq" not in extra
+                              else []), *extra])
         done[name] = {"args": extra, "timesteps": s["timesteps"],
                       "train_wall_s": s["train_wall_s"], "heat_eval": s["heat_eval"],
                       "learned": s["eval"]["learned"]["mean"],
