@@ -140,3 +140,20 @@ def test_shipped_model_loads_without_unpickling_and_acts_in_bounds(monkeypatch):
         assert space.contains(np.asarray(a, dtype=space.dtype))
         obs, _, _, _, infos = env.step({ag: a})
     env.close()
+
+
+@pytest.mark.slow
+def test_training_without_observation_normalisation_deploys_raw(tmp_path):
+    from agents.learned import LearnedPolicy
+    from agents.rl.train import train
+    from heatmon_env.scenario import load_scenario
+
+    out = tmp_path / "out"
+    train(load_scenario("single_poi", duration=1.0), "ppo", 128, 0, out, n_envs=2,
+          n_steps=32, batch_size=64, eval_freq=10**6, checkpoint_freq=10**6,
+          progress_bar=False, action_hold=5, net_arch=[8], norm_obs=False,
+          heat_eval_episodes=1, heat_eval_freq=64, keep="best", log_dir=tmp_path / "logs")
+    assert not (out / "obs_normalization.npz").exists()
+    pol = LearnedPolicy(out)
+    o = np.full(12, 3.0, np.float32)
+    np.testing.assert_array_equal(pol.normalize(o), o)  # raw, as trained

@@ -316,7 +316,8 @@ def train(
             last.mkdir(parents=True, exist_ok=True)
             model.save(last / "model.zip")
             venv.save(str(last / "vecnormalize.pkl"))  # for resuming training (a pickle)
-            ObsNormalization.from_vecnormalize(venv).save(last / OBS_NORMALIZATION)
+            if norm_obs:  # VecNormalize keeps no observation statistics otherwise
+                ObsNormalization.from_vecnormalize(venv).save(last / OBS_NORMALIZATION)
             if keep == "best":
                 import shutil
 
