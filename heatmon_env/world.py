@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import bezier
+from .events import POISchedule
 from .heat import l_max_for_area, rk4_heats_casadi
 from .robots import BufferedFunction, Team, double_integrator, saturate, uav_tracking_law
 from .safety import SafetyFilter
@@ -102,7 +103,8 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
     return ca.Function("heat_period_packed", [z], [ca.vertcat(xi, cost)])
 
 
-def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None) -> ca.Function:
+def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
+                   sym: type = ca.SX) -> ca.Function:
     """One physics step of a team of UAVs as a CasADi function.
 
     The reference (1) from Bernstein weights, the tracker (27), the safety filter
@@ -117,14 +119,15 @@ def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None) ->
         and with a safety layer also ``[found, solve, changed, h]`` of
         :meth:`SafetyFilter.symbolic_filter`; ``w`` holds the Bernstein weights of
         ``p^d, p_dot^d, p_ddot^d`` at the step's instant, control point i of robot j is
-        ``control_points[3 i:3 i + 3, j]``.
+        ``control_points[3 i:3 i + 3, j]``. ``sym=casadi.MX`` builds it from MX symbols
+        (for a ``safety`` whose ``symbolic_filter`` takes MX).
     """
     n = team.n
     use_safety = safety is not None and safety.n_var > 0
-    p = ca.SX.sym("p", 3, n)
-    v = ca.SX.sym("v", 3, n)
-    cps = ca.SX.sym("cp", 12, n)
-    wb = ca.SX.sym("w", 12)  # Bernstein weights of p, p_dot, p_ddot at this instant
+    p = sym.sym("p", 3, n)
+    v = sym.sym("v", 3, n)
+    cps = sym.sym("cp", 12, n)
+    wb = sym.sym("w", 12)  # Bernstein weights of p, p_dot, p_ddot at this instant
     c = [cps[3 * i:3 * i + 3, :] for i in range(4)]  # control point i of every robot, (3, n)
     p_d = sum(wb[i] * c[i] for i in range(4))  # (1)
     v_d = sum(wb[4 + i] * c[i] for i in range(4))
@@ -149,7 +152,8 @@ def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None) ->
 def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
                      safety: SafetyFilter | None = None,
                      heat: ca.Function | None = None,
-                     monitor: Monitor | None = None) -> ca.Function:
+                     monitor: Monitor | None = None,
+                     step: ca.Function | None = None) -> ca.Function:
     """One whole control period of a team of UAVs, fused into one function.
 
     :func:`build_uav_step` ``n_sub`` times at the instants ``k dt`` of the reference
@@ -166,11 +170,15 @@ def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
         h_min (n_cbf)]`` (``found`` is 0 when some physics step needs OSQP), with ``z =
         [xi0 (m), p (3 n), v (3 n), control_points (12 n), poi (2, m), gains (6, m),
         h (m)]``; ``p``, ``v`` and ``control_points`` in the row-major order of arrays
-        (n, 3) and (n, 4, 3).
+        (n, 3) and (n, 4, 3). Given ``step`` (the signature of :func:`build_uav_step`),
+        the period calls it in place of :func:`build_uav_step` and stays an MX function
+        (conditional calls inside it stay conditional); otherwise it is expanded to SX.
     """
     n = team.n
     use_safety = safety is not None and safety.n_var > 0
-    step = build_uav_step(team, dt, safety if use_safety else None)
+    expand = step is None
+    if step is None:
+        step = build_uav_step(team, dt, safety if use_safety else None)
     if heat is None:
         heat = build_heat_integrator(m, n, n_sub, dt)
     z = ca.MX.sym("z", m + 18 * n + 9 * m)
@@ -204,7 +212,8 @@ def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
     if use_safety:
         out += [found, solves, changed, h_min]
     # expanded to one SX function: cheap to build, faster to evaluate than the MX graph
-    return ca.Function("uav_period", [z], [ca.vertcat(*out)]).expand()
+    f = ca.Function("uav_period", [z], [ca.vertcat(*out)])
+    return f.expand() if expand else f
 
 
 def reference_weights(n_sub: int, dt: float, horizon: float) -> tuple[F, F, F]:
@@ -244,7 +253,7 @@ class World:
         self.safety = SafetyFilter(scenario, self.team)
         self.monitor = Monitor(scenario, self.team.is_uav)
         self.use_safety = self.safety.n_var > 0
-        self.m = scenario.pois.count
+        self.m = scenario.poi_slots  # M, or M_max slots with events
         self.n = self.team.n
         self.n_sub = scenario.n_substeps
         self.dt = scenario.physics_dt
@@ -266,14 +275,21 @@ class World:
         self.control_points = np.zeros((self.n, 4, 3))
         self.t = 0.0
         self.steps = 0
+        # POIs that come and go (heatmon_env.events): which slots hold a POI, its id
+        self.poi_active = np.ones(self.m, bool)
+        self.poi_ids = np.arange(self.m)
+        self.schedule = POISchedule(scenario) if scenario.events is not None else None
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the episode's POIs (if random), put robots at their starts, time at 0."""
         sc = self.scenario
         poi_xy, xi0 = resolve_pois(sc, rng)
         hg = sc.heat
-        l_max = hg.l_max if hg.l_max is not None else l_max_for_area(
-            poi_xy, sc.area.lx, sc.area.ly)
+        if self.schedule is not None:  # slots: initial POIs, then room for the adds
+            poi_xy, xi0, l_slot = self.schedule.start(poi_xy, xi0)
+        l_max = hg.l_max if hg.l_max is not None else (
+            l_slot if self.schedule is not None else l_max_for_area(poi_xy, sc.area.lx,
+                                                                    sc.area.ly))
         gains = np.zeros((6, self.m))
         for i, v in enumerate((hg.k_r, hg.k_d, hg.k_sigma, hg.sigma_min, hg.sigma_max, l_max)):
             gains[i] = np.broadcast_to(np.asarray(v, float), (self.m,))
@@ -289,6 +305,8 @@ class World:
         self.control_points = bezier.hold(self.team.p)  # Algorithm 1, line 1
         self.t = 0.0
         self.steps = 0
+        if self.schedule is not None:  # POIs that come and go: this step's events
+            self.schedule.apply(self)
 
     def set_pois(self, poi_xy: F, xi0: F, gains: F) -> None:
         """Set the episode's POI centres (M, 2), initial heats (M,) and heat gains (6, M)
@@ -298,7 +316,8 @@ class World:
         self.xi0 = np.array(xi0, dtype=float)
         self.gains = np.array(gains, dtype=float)
         n_pos = 2 * self.n * (2 * self.n_sub + 1)
-        self._tail = np.concatenate([self.poi_xy.ravel(), self.gains.T.ravel(), self.h_weights])
+        h = self.h_weights * self.poi_active  # an absent POI costs nothing
+        self._tail = np.concatenate([self.poi_xy.ravel(), self.gains.T.ravel(), h])
         z = self._heat.args[0]
         z[self.m + n_pos:] = self._tail
         if self._period_fn is not None:
@@ -341,6 +360,8 @@ class World:
             st.min_distance[kd] = min(st.min_distance[kd], res.min_distance[kd])
         self.t = (self.steps + 1) * self.scenario.control_dt
         self.steps += 1
+        if self.schedule is not None:  # POIs that come and go: this step's events
+            self.schedule.apply(self)
         return res
 
     def _step_fused(self, cp: F) -> StepResult | None:

@@ -6,6 +6,7 @@ Scenarios are named by their packaged config, so the tests run from any director
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
+from short_scenarios import short
 
 import heatmon_env
 from heatmon_env import ScenarioError
@@ -14,9 +15,14 @@ from heatmon_env.scenario import list_configs
 CONFIGS = list_configs()
 
 
+def short_env(path, **kw):
+    """The config over 1 s; its POI events (if any) moved into that second in proportion."""
+    return heatmon_env.parallel_env(short(path, 1.0), **kw)
+
+
 @pytest.mark.parametrize("path", CONFIGS)
 def test_parallel_api(path):
-    env = heatmon_env.parallel_env(path, duration=1.0)
+    env = short_env(path)
     parallel_api_test(env, num_cycles=25)
     # the same space object on every call
     a = env.possible_agents[0]
@@ -26,7 +32,7 @@ def test_parallel_api(path):
 
 @pytest.mark.parametrize("path", CONFIGS)
 def test_parallel_seed(path):
-    parallel_seed_test(lambda: heatmon_env.parallel_env(path, duration=1.0))
+    parallel_seed_test(lambda: short_env(path))
 
 
 def rollout(path, seed, steps, action_seed=0, **kw):

@@ -138,6 +138,7 @@ class PTFPolicy(Policy):
         self.config = validate_options(PTFConfig, "PTFPolicy", {**base, **options})
         self.width = np.asarray(self.config.width, float)
         self.w: F | None = None
+        self._active: np.ndarray | None = None  # the POI mask of the last act (events)
         self._t_last: float | None = None
         self.radius = 0.0
         self.v_max = 0.0
@@ -163,6 +164,7 @@ class PTFPolicy(Policy):
             raise ValueError(f"width: needs one value per POI ({base.n_pois}), got"
                              f" {self.width.size}")
         self.w = None
+        self._active = None
         self._t_last = None
         self._saturated = 0
         self._steps = 0
@@ -178,6 +180,12 @@ class PTFPolicy(Policy):
         top = float(np.max(xp)) if xp.size else 0.0
         return c.w_max * xp / top if top > 0 else np.zeros_like(xp)
 
+    def _initial_rewards(self, xi: F, m: int) -> F:
+        c = self.config
+        if c.w0 == "heat":
+            return self._heat_rewards(xi)
+        return np.full(m, c.w_max if c.w0 is None else float(c.w0))
+
     def update_rewards(self, t: float, robots_xy: F, poi_xy: F, xi: F) -> F:
         """Advance the rewards to time ``t`` given all robots' planar positions (R, 2)."""
         c = self.config
@@ -187,10 +195,7 @@ class PTFPolicy(Policy):
             self._t_last = t
             return self.w
         if self.w is None:
-            if c.w0 == "heat":
-                self.w = self._heat_rewards(xi)
-            else:
-                self.w = np.full(m, c.w_max if c.w0 is None else float(c.w0))
+            self.w = self._initial_rewards(xi, m)
             self._t_last = t
         dt = max(0.0, t - self._t_last)
         self._t_last = t
@@ -221,6 +226,8 @@ class PTFPolicy(Policy):
         s = np.broadcast_to(self.width, (poi_xy.shape[0],))
         d = xy[None, :] - poi_xy  # (M, 2)
         w = self.w if weights is None else self.w * weights
+        if self._active is not None:  # POI events: absent POIs pull nothing
+            w = w * self._active
         g = w * np.exp(-np.sum(d * d, axis=1) / (2 * s**2))
         phi = float(np.sum(g))
         grad = -np.sum((g / s**2)[:, None] * d, axis=0)
@@ -238,7 +245,12 @@ class PTFPolicy(Policy):
         poi_xy = np.asarray(info["poi_xy"], float)
         others_xy = others_array(info, "position")[:, :2]  # either info view
         robots_xy = np.vstack([p[None, :2], others_xy])
+        active = info.get("poi_active")  # POI events: absent slots pull nothing
+        self._active = None if active is None else np.asarray(active, bool)
         self.update_rewards(float(info["t"]), robots_xy, poi_xy, info["xi"])
+        if self._active is not None and not self._active.all():  # a POI appears fresh
+            self.w = np.where(self._active, self.w,
+                              self._initial_rewards(np.asarray(info["xi"], float), len(self.w)))
         v_xy, weights = self._escape(info, p, poi_xy)
         if v_xy is None:
             _, grad = self.potential(p[:2], poi_xy, others_xy, weights)
@@ -266,7 +278,8 @@ class PTFPolicy(Policy):
         # H's weights for the stall's cost; unit ones for a POI set other than the scenario's
         h = self._h if self._h.shape == xi.shape else np.ones(xi.shape)
         weights = self._monitor.update(float(info["t"]), p, info["velocity"], xi,
-                                       h, priority=self.w, poi_xy=poi_xy,
+                                       h, priority=self.w if self._active is None else
+                                       np.where(self._active, self.w, -np.inf), poi_xy=poi_xy,
                                        intent=planned_speed(info, self._horizon))
         g = self._monitor.target
         if g is None:

@@ -12,14 +12,9 @@ import agents.rl.train as _train
 from agents.rl.presets import PRESETS
 from agents.rl.train import ALGOS, train
 
-__all__ = ["register"]
+from .common import UsageError, parse_pairs
 
-#: options a preset may set, with the value when neither the preset nor the command does
-_DEFAULTS: dict[str, Any] = {
-    "n_envs": None, "action_hold": 1, "net_arch": None, "norm_obs": True, "duration": None,
-    "norm_reward": True, "gamma": 0.99, "time_feature": True, "heat_eval_episodes": 0,
-    "heat_eval_freq": None, "keep": "last", "n_steps": None, "batch_size": None,
-}
+__all__ = ["register"]
 
 
 def _parse_override(text: str) -> tuple[str, Any]:
@@ -27,6 +22,35 @@ def _parse_override(text: str) -> tuple[str, Any]:
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"--set: expected KEY=VALUE, got {text!r}")
     return key, yaml.safe_load(val)
+
+
+def _specs(text: str) -> list[str]:
+    specs = [s.strip() for s in text.split(",") if s.strip()]
+    if not specs:
+        raise UsageError("--references: give policy specs, e.g. nmpc,ptf,hover (or"
+                         " --no-references)")
+    return specs
+
+
+def _reference_kwargs(items: list[str] | None, specs: list[str]) -> dict[str, dict[str, Any]]:
+    """``--reference-arg ptf.beta=4`` as ``{"ptf": {"beta": 4}}``."""
+    out: dict[str, dict[str, Any]] = {}
+    for key, val in parse_pairs(items, "--reference-arg").items():
+        pol, dot, name = key.partition(".")
+        if not dot or not name:
+            raise UsageError(f"--reference-arg: expected POLICY.KEY=VALUE, got {key!r}")
+        if pol not in specs:
+            raise UsageError(f"--reference-arg: {pol!r} is not one of the references {specs}")
+        out.setdefault(pol, {})[name] = val
+    return out
+
+
+#: options a preset may set, with the value when neither the preset nor the command does
+_DEFAULTS: dict[str, Any] = {
+    "n_envs": None, "action_hold": 1, "net_arch": None, "norm_obs": True, "duration": None,
+    "norm_reward": True, "gamma": 0.99, "time_feature": True, "heat_eval_episodes": 0,
+    "heat_eval_freq": None, "keep": "last", "n_steps": None, "batch_size": None,
+}
 
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
@@ -40,14 +64,27 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _run(args: argparse.Namespace) -> int:
+    preset = PRESETS[args.preset] if args.preset else {}
+    # a preset with its own held-out evaluation draws no reference lines unless asked
+    no_refs = args.no_references or (args.references is None
+                                     and bool(preset.get("heat_eval_episodes")))
+    refs = None if no_refs else _specs(args.references or "nmpc,ptf,hover")
+    ref_kwargs = _reference_kwargs(args.reference_arg, refs or [])
     out = train(args.config, args.algo, args.timesteps, args.seed, args.out,
                 action_mode=args.action_mode, log_dir=args.log_dir, eval_freq=args.eval_freq,
                 checkpoint_freq=args.checkpoint_freq, progress_bar=not args.no_progress,
                 time_limit=None if args.time_limit is None else 60.0 * args.time_limit,
-                overrides=dict(args.set or []), vector=args.vector, **_options(args))
+                overrides=dict(args.set or []), vector=args.vector,
+                n_eval_episodes=args.eval_episodes,
+                references=refs, reference_kwargs=ref_kwargs, **_options(args))
     meta = json.loads((out / "train_config.json").read_text())
     print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
           f"{meta['env_steps_per_s']:.0f} env steps/s, kept: {meta['keep']})")
+    if meta["references"]:
+        print(f"heat cost on the evaluation seeds {meta['eval_seeds']}: " + ", ".join(
+            f"{k} {v['mean']:.4g}" for k, v in meta["references"].items()))
+    if (out / "learning_curve.png").exists():
+        print(f"learning curve: {out / 'learning_curve.png'}")
     return 0
 
 
@@ -86,6 +123,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--time-limit", type=float, default=None, metavar="MIN",
                    help="stop after MIN minutes of wall time")
     p.add_argument("--eval-freq", type=int, default=50_000)
+    p.add_argument("--eval-episodes", type=int, default=2, metavar="N",
+                   help="held-out episodes per evaluation (seeds SEED+10000 ..)")
     p.add_argument("--heat-eval-episodes", type=int, default=None, metavar="N",
                    help="held-out heat-cost evaluation on N episodes of the scenario's length"
                    " (batched env; default 0: off)")
@@ -93,6 +132,13 @@ def register(subparsers: Any) -> None:
                    help="env steps between heat-cost evaluations (default --eval-freq)")
     p.add_argument("--keep", choices=("last", "best"), default=None,
                    help="model written to OUT: the last, or the best by held-out heat cost")
+    p.add_argument("--references", default=None, metavar="SPECS",
+                   help="controllers drawn as horizontal lines in learning_curve.png, measured"
+                        " on the evaluation seeds before training (default nmpc,ptf,hover)")
+    p.add_argument("--reference-arg", action="append", metavar="POLICY.KEY=VALUE",
+                   help="constructor argument of a reference, e.g. ptf.beta=4; repeatable")
+    p.add_argument("--no-references", action="store_true",
+                   help="no reference lines (skips their rollouts)")
     p.add_argument("--checkpoint-freq", type=int, default=100_000)
     p.add_argument("--set", type=_parse_override, action="append", metavar="KEY=VALUE",
                    help="scenario override, e.g. --set pois.random.count=7")
