@@ -98,7 +98,7 @@ def test_shipped_learned_model_still_fits_its_scenario():
     import json
     from pathlib import Path
 
-    cfg = Path(__file__).resolve().parents[1] / "models" / "ppo_single_uav" / "train_config.json"
+    cfg = Path(__file__).resolve().parents[1] / "models" / "ppo_campaign" / "train_config.json"
     if not cfg.exists():
         pytest.skip("no shipped model in this checkout")
     train = json.loads(cfg.read_text())

@@ -16,7 +16,7 @@ controllers:
     policy: ptf
     kwargs_file: ptf_tuned.yaml
   - name: learned
-    policy: "learned:models/ppo_single_uav"   # the shipped model (relative to the working directory)
+    policy: "learned:models/ppo_campaign"   # the shipped model (relative to the working directory)
 M: [5]
 replicates: 30
 duration: 150.0
