@@ -93,8 +93,11 @@ def test_campaign_survives_a_killed_dask_worker(tmp_path, spawn):
 
     t_start = time.monotonic()
     sched_file = tmp_path / "scheduler.json"
+    # --idle-timeout: a scheduler orphaned by a killed test run exits by itself (the
+    # workers follow through --death-timeout); the teardown below kills them otherwise
     sched = spawn([*_dask(), "scheduler", "--host", "127.0.0.1", "--port", "0",
-                   "--no-dashboard", "--scheduler-file", str(sched_file)], "scheduler")
+                   "--no-dashboard", "--idle-timeout", "300s",
+                   "--scheduler-file", str(sched_file)], "scheduler")
     _wait(lambda: sched_file.exists() and sched_file.stat().st_size > 0, 60,
           "the scheduler file", [sched])
     address = json.loads(sched_file.read_text())["address"]
