@@ -14,7 +14,7 @@ integrates it exactly over ``dt`` with the input held: the double integrator (26
 with ``|u_k| <= a_max`` (25), or the unicycle (29) with ``v, omega`` from (30),
 saturated at ``v_max``, ``omega_max``. The UAV's equations are module functions that
 take numpy arrays or CasADi expressions alike: :class:`Team` and the fused period of
-:func:`heatmon_env.world.build_uav_step` both call them.
+:func:`heatmon_env.period.build_uav_step` both call them.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ F = NDArray[np.float64]
 
 
 # The UAV's equations, written once for numpy arrays (:class:`Team`) and CasADi
-# expressions (:func:`heatmon_env.world.build_uav_period`); any layout whose shapes agree.
+# expressions (:func:`heatmon_env.period.build_uav_period`); any layout whose shapes agree.
 def uav_tracking_law(p, v, p_d, v_d, a_d, K1, K2):
     """Commanded acceleration ``a^d = K_1 (p^d - p) + K_2 (p_dot^d - v) + p_ddot^d`` (27)."""
     return K1 * (p_d - p) + K2 * (v_d - v) + a_d  # (27)

@@ -10,7 +10,7 @@ all rows hold) is taken. Degenerate active sets and infeasible parts certify no
 candidate: the caller then solves the joint QP with OSQP (:mod:`.osqp_qp`).
 
 Being expressions of the state, the solutions fuse with the trackers, plants and heats
-into one function per control period (:func:`heatmon_env.world.build_uav_period`).
+into one function per control period (:func:`heatmon_env.period.build_uav_period`).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ gives the QP's own solution):
    solution, no solve is needed.
 2. Otherwise each robot's part is solved exactly (:mod:`.exact_qp`). For UAV teams these
    expressions are fused with the trackers, plants and heats into one function per
-   control period (:func:`heatmon_env.world.build_uav_period`), so random Bezier actions
+   control period (:func:`heatmon_env.period.build_uav_period`), so random Bezier actions
    run at env-steps/s above mpe2's ``simple_spread_v3`` (``bench/env_throughput.py``).
 3. When some robot's part has no certified candidate, the joint QP is solved with OSQP
    (:mod:`.osqp_qp`).

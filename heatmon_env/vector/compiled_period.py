@@ -1,7 +1,7 @@
 """The fused control period of :mod:`heatmon_env.world`, compiled to C, over all copies.
 
-:func:`period_function` is the world's period (:func:`heatmon_env.world.build_uav_period`
-over :func:`~heatmon_env.world.build_uav_step`: references (1), trackers (27), the CBF-QP
+:func:`period_function` is the world's period (:func:`heatmon_env.period.build_uav_period`
+over :func:`~heatmon_env.period.build_uav_step`: references (1), trackers (27), the CBF-QP
 (22)-(25), input bound (25), double integrator (26), the true distances of
 :class:`~heatmon_env.safety.monitor.Monitor`, the heats' RK4), with one difference in how
 the safety QP is evaluated: a robot's exact part solution is a conditional call
@@ -93,7 +93,7 @@ def period_function(world: World) -> ca.Function:
     -------
     casadi.Function
         ``z -> [xi_end, cost, p_end, v_end, (d_min, violations) per kind, found, solves,
-        interventions, h_min]`` of :func:`heatmon_env.world.build_uav_period`.
+        interventions, h_min]`` of :func:`heatmon_env.period.build_uav_period`.
     """
     if world.team.ugv.size:
         raise ValueError("period_function: teams of UAVs only (UGVs run the scalar path)")
