@@ -28,7 +28,7 @@ from heatmon_env.info import AgentInfo
 from .base import Policy, register_policy
 from .rl.action_map import ActionMap
 from .rl.obs_normalization import OBS_NORMALIZATION, ObsNormalization
-from .rl.observation import drop_time_feature
+from .rl.observation import learner_view
 
 __all__ = ["LearnedPolicy", "UntrustedModelError"]
 
@@ -150,9 +150,12 @@ class LearnedPolicy(Policy):
                       for ag, d in self.train_config["action_maps"].items()}
         self._default_map = next(iter(self._maps.values()))
         self.obs_shape = tuple(self.train_config["observation_shape"])
+        self.n_pois = int(self.train_config.get("n_pois", 0))  # for poi_order "heat"
         self._norm: ObsNormalization | None = None
         npz_path, vn_path = self.path / OBS_NORMALIZATION, self.path / "vecnormalize.pkl"
-        if npz_path.is_file():
+        if not self.train_config.get("norm_obs", True):
+            pass  # trained on raw observations: no statistics to load
+        elif npz_path.is_file():
             self._norm = ObsNormalization.load(npz_path)
         elif vn_path.is_file():
             if not trust:
@@ -187,10 +190,12 @@ class LearnedPolicy(Policy):
         self._held, self._calls = None, 0
 
     def normalize(self, observation: Any) -> NDArray[np.float32]:
-        """The observation as the network saw it in training (``t / T`` dropped if it was,
-        then VecNormalize's statistics, frozen)."""
-        if not self.train_config.get("time_feature", True):
-            observation = drop_time_feature(observation)
+        """The observation as the network saw it in training (``t / T`` dropped and the
+        POIs sorted if they were, then VecNormalize's statistics, frozen)."""
+        cfg = self.train_config
+        observation = learner_view(observation, time_feature=cfg.get("time_feature", True),
+                                   poi_order=cfg.get("poi_order", "env"),
+                                   n_pois=self.n_pois)
         if self._norm is None:
             return np.asarray(observation, dtype=np.float32)
         return self._norm(observation)

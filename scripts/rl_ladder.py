@@ -156,13 +156,14 @@ def main(argv: list[str] | None = None) -> dict:
     model = PPO.load(out / "model.zip", device="cpu")
     norm = ObsNormalization.load(out / OBS_NORMALIZATION) if meta["norm_obs"] else None
     hold, tf = meta["action_hold"], meta.get("time_feature", True)
+    order = meta.get("poi_order", "env")
 
     def learned(o: np.ndarray) -> np.ndarray:
         return model.predict(norm(o) if norm else o, deterministic=True)[0]
 
     def ev(act) -> list[float]:
         return heat_cost(act, config, n_ep, EVAL_SEED, action_hold=hold,
-                         time_feature=tf).tolist()
+                         time_feature=tf, poi_order=order).tolist()
 
     res = {"learned": ev(learned), "hover": ev(lambda o: np.zeros((o.shape[0], 3), np.float32))}
     if args.rung == 1:

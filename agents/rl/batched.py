@@ -20,7 +20,7 @@ from heatmon_env import bezier
 from heatmon_env.scenario import Scenario
 
 from .action_map import ACTION_MODES, ActionMap
-from .observation import drop_time_feature
+from .observation import learner_view
 
 __all__ = ["NormalizedActionVecEnv", "make_batched_vec_env"]
 
@@ -43,9 +43,13 @@ class NormalizedActionVecEnv(VecEnvWrapper):
         Keep the observation's ``t / T`` entry; False sets it to 0 in every observation the
         learner sees (:func:`agents.rl.observation.drop_time_feature`), the env's layout
         unchanged.
+    poi_order : {"env", "heat"}
+        ``"heat"`` puts the POI blocks of every observation the learner sees in decreasing
+        order of heat (:func:`agents.rl.observation.sort_pois_by_heat`).
     """
 
-    def __init__(self, venv: VecEnv, action_hold: int = 1, time_feature: bool = True) -> None:
+    def __init__(self, venv: VecEnv, action_hold: int = 1, time_feature: bool = True,
+                 poi_order: str = "env") -> None:
         batch = venv.batch
         mode = batch.action_mode
         if mode not in ACTION_MODES:
@@ -53,6 +57,9 @@ class NormalizedActionVecEnv(VecEnvWrapper):
         self.batch = batch
         self.action_hold = int(action_hold)
         self.time_feature = bool(time_feature)
+        self.poi_order = str(poi_order)
+        learner_view(np.zeros(venv.observation_space.shape), poi_order=self.poi_order,
+                     n_pois=batch.world.m)  # refuses a bad poi_order before any step
         n_steps = batch.scenario.n_steps
         if self.action_hold < 1 or n_steps % self.action_hold:
             raise ValueError(f"action_hold: must be >= 1 and divide the episode's {n_steps}"
@@ -80,7 +87,8 @@ class NormalizedActionVecEnv(VecEnvWrapper):
         return cp.astype(np.float32).reshape(B * n, 12)
 
     def _obs(self, obs: np.ndarray) -> np.ndarray:
-        return obs if self.time_feature else drop_time_feature(obs)
+        return learner_view(obs, time_feature=self.time_feature, poi_order=self.poi_order,
+                            n_pois=self.batch.world.m)
 
     def reset(self) -> np.ndarray:
         return self._obs(self.venv.reset())
@@ -95,17 +103,16 @@ class NormalizedActionVecEnv(VecEnvWrapper):
             total += rew
             if done.any():  # every copy ends on a decision (n_steps % action_hold == 0)
                 break
-        if not self.time_feature:
-            for info in infos:
-                if "terminal_observation" in info:
-                    info["terminal_observation"] = drop_time_feature(info["terminal_observation"])
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = self._obs(info["terminal_observation"])
         return self._obs(obs), total, done, infos
 
 
 def make_batched_vec_env(config: str | Path | dict | Scenario, n_copies: int,
                          action_mode: str = "velocity", action_hold: int = 1,
                          monitor: bool = True, time_feature: bool = True,
-                         **overrides: Any) -> VecEnv:
+                         poi_order: str = "env", **overrides: Any) -> VecEnv:
     """The SB3 vector env of a shared-parameter policy on the batched env.
 
     Slot ``e N + j`` is agent ``j`` of copy ``e``; ``venv.seed(s)`` before ``reset()``
@@ -113,7 +120,7 @@ def make_batched_vec_env(config: str | Path | dict | Scenario, n_copies: int,
     """
     venv: VecEnv = NormalizedActionVecEnv(
         heatmon_env.vector_env(config, int(n_copies), action_mode=action_mode, **overrides),
-        action_hold=action_hold, time_feature=time_feature)
+        action_hold=action_hold, time_feature=time_feature, poi_order=poi_order)
     if monitor:
         venv = VecMonitor(venv)
     return venv

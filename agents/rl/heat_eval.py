@@ -32,7 +32,8 @@ Act = Callable[[NDArray[np.float32]], NDArray[np.float32]]
 
 def heat_cost(act: Act, scenario: Scenario | str | Path, n_episodes: int, seed: int, *,
               action_mode: str = "velocity", action_hold: int = 1,
-              time_feature: bool = True, duration: float | None = None) -> NDArray[np.float64]:
+              time_feature: bool = True, duration: float | None = None,
+              poi_order: str = "env") -> NDArray[np.float64]:
     """The integral of ``xi^T H xi`` over one episode of each of ``n_episodes`` copies.
 
     Parameters
@@ -43,7 +44,7 @@ def heat_cost(act: Act, scenario: Scenario | str | Path, n_episodes: int, seed: 
     scenario : Scenario, str or Path
     n_episodes, seed : int
         Copy ``e`` is reset with ``seed + e``.
-    action_mode, action_hold, time_feature
+    action_mode, action_hold, time_feature, poi_order
         As in training (:class:`agents.rl.batched.NormalizedActionVecEnv`).
     duration : float, optional
         Episode length [s] (default: the scenario's).
@@ -56,7 +57,8 @@ def heat_cost(act: Act, scenario: Scenario | str | Path, n_episodes: int, seed: 
 
     ov = {} if duration is None else {"duration": float(duration)}
     venv = make_batched_vec_env(scenario, int(n_episodes), action_mode, action_hold=1,
-                                monitor=False, time_feature=time_feature, **ov)
+                                monitor=False, time_feature=time_feature,
+                                poi_order=poi_order, **ov)
     batch = venv.batch
     try:
         venv.seed(int(seed))
@@ -95,7 +97,8 @@ class HeatEvalLog:
 
 def heat_eval_callback(scenario: Scenario, save_dir: Path, *, eval_freq: int,
                        n_episodes: int, seed: int, action_mode: str, action_hold: int,
-                       time_feature: bool, duration: float | None) -> Any:
+                       time_feature: bool, duration: float | None,
+                       poi_order: str = "env") -> Any:
     """An SB3 callback: every ``eval_freq`` calls (env steps per slot) the held-out heat
     cost of the deterministic policy; the best model goes to ``save_dir/best``."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -119,7 +122,7 @@ def heat_eval_callback(scenario: Scenario, save_dir: Path, *, eval_freq: int,
 
             cost = heat_cost(act, scenario, n_episodes, seed, action_mode=action_mode,
                              action_hold=action_hold, time_feature=time_feature,
-                             duration=duration)
+                             duration=duration, poi_order=poi_order)
             mean = float(cost.mean())
             log.steps.append(int(self.num_timesteps))
             log.mean.append(mean)

@@ -40,6 +40,7 @@ from .evaluation import (
     write_references,
 )
 from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
+from .observation import POI_ORDERS
 
 __all__ = ["ALGOS", "learning_curve", "train"]
 
@@ -152,6 +153,7 @@ def train(
     references: Sequence[str] | None = DEFAULT_REFERENCES,
     reference_kwargs: dict[str, dict[str, Any]] | None = None,
     time_feature: bool = True,
+    poi_order: str = "env",
     heat_eval_episodes: int = 0,
     heat_eval_freq: int | None = None,
     heat_eval_seed: int | None = None,
@@ -218,6 +220,9 @@ def train(
     time_feature : bool
         Keep the observation's ``t / T`` entry (batched env only); False sets it to 0 for
         the learner and, through ``train_config.json``, for ``LearnedPolicy``.
+    poi_order : {"env", "heat"}
+        The POI blocks in the env's order, or hottest first (batched env only;
+        :mod:`agents.rl.observation`), recorded for ``LearnedPolicy`` like ``time_feature``.
     heat_eval_episodes : int
         Held-out evaluation on episodes of the scenario's own duration (batched env only,
         :mod:`.heat_eval`): this many copies seeded ``heat_eval_seed`` (default
@@ -245,9 +250,11 @@ def train(
     if not vector and int(action_hold) != 1:
         raise ValueError("action_hold: needs the batched env (vector=True)")
     _check_args(algo, timesteps, n_envs, duration)
-    if not vector and (not time_feature or heat_eval_episodes):
-        raise ValueError("time_feature=False and heat_eval_episodes: need the batched env"
-                         " (vector=True)")
+    if not vector and (not time_feature or heat_eval_episodes or poi_order != "env"):
+        raise ValueError("time_feature=False, poi_order and heat_eval_episodes: need the"
+                         " batched env (vector=True)")
+    if poi_order not in POI_ORDERS:
+        raise ValueError(f"poi_order: must be one of {POI_ORDERS}, got {poi_order!r}")
     if keep not in ("last", "best") or (keep == "best" and not heat_eval_episodes):
         raise ValueError(f"keep: must be 'last' or 'best' (with heat_eval_episodes > 0),"
                          f" got {keep!r}")
@@ -276,9 +283,9 @@ def train(
         from .batched import make_batched_vec_env
 
         venv = make_batched_vec_env(scenario, n_envs, action_mode, action_hold,
-                                    time_feature=time_feature)
+                                    time_feature=time_feature, poi_order=poi_order)
         eval_env = make_batched_vec_env(scenario, n_eval, action_mode, action_hold,
-                                        time_feature=time_feature)
+                                        time_feature=time_feature, poi_order=poi_order)
     else:
         venv = make_vec_env(scenario, n_envs=n_envs, action_mode=action_mode,
                             subprocess=subprocess)
@@ -328,7 +335,7 @@ def train(
                     eval_freq=max(1, int(heat_eval_freq or eval_freq) // slots),
                     seed=seed + 20_000 if heat_eval_seed is None else heat_eval_seed,
                     action_mode=action_mode, action_hold=action_hold,
-                    time_feature=time_feature, duration=None)
+                    time_feature=time_feature, duration=None, poi_order=poi_order)
                 callbacks.append(heat_eval)
             if progress_bar:
                 callbacks.append(_progress_callback(int(timesteps)))
@@ -381,6 +388,8 @@ def train(
         "net_arch": list(net_arch) if net_arch else None,
         "norm_obs": bool(norm_obs),
         "time_feature": bool(time_feature),
+        "poi_order": poi_order,
+        "n_pois": scenario.poi_slots,
         "ent_coef": ent_coef,
         "batch_size": int(batch_size or 256),
         "keep": keep,

@@ -48,7 +48,8 @@ def _reference_kwargs(items: list[str] | None, specs: list[str]) -> dict[str, di
 #: options a preset may set, with the value when neither the preset nor the command does
 _DEFAULTS: dict[str, Any] = {
     "n_envs": None, "action_hold": 1, "net_arch": None, "norm_obs": True, "duration": None,
-    "norm_reward": True, "gamma": 0.99, "time_feature": True, "heat_eval_episodes": 0,
+    "norm_reward": True, "gamma": 0.99, "time_feature": True, "poi_order": "env",
+    "heat_eval_episodes": 0,
     "heat_eval_freq": None, "keep": "last", "n_steps": None, "batch_size": None,
 }
 
@@ -112,6 +113,9 @@ def register(subparsers: Any) -> None:
                    help="VecNormalize observation standardisation (default on)")
     p.add_argument("--time-feature", action=argparse.BooleanOptionalAction, default=None,
                    help="keep t/T in the observation (default on; batched env)")
+    p.add_argument("--poi-order", choices=("env", "heat"), default=None,
+                   help="POI blocks as the env orders them (default) or hottest first"
+                        " (batched env)")
     p.add_argument("--duration", type=float, default=None, help="training episode length [s]")
     p.add_argument("--action-mode", choices=("velocity", "bezier"), default="velocity")
     p.add_argument("--log-dir", default=None, help="TensorBoard/checkpoints/eval (default OUT)")
