@@ -102,9 +102,11 @@ def test_preset_and_explicit_options():
     opts = _options(args)
     assert opts["gamma"] == 0.99  # given on the command line
     assert opts["action_hold"] == 5 and opts["time_feature"] is False
+    assert opts["poi_order"] == "heat"
     assert opts["keep"] == "best" and opts["net_arch"] == [128, 128]
     plain = _options(parser.parse_args(["--config", "c", "--timesteps", "1", "--out", "o"]))
     assert plain["action_hold"] == 1 and plain["gamma"] == 0.99 and plain["keep"] == "last"
+    assert plain["poi_order"] == "env"
 
 
 def test_shipped_model_loads_without_unpickling_and_acts_in_bounds(monkeypatch):
@@ -129,6 +131,7 @@ def test_shipped_model_loads_without_unpickling_and_acts_in_bounds(monkeypatch):
     assert cfg["scenario"]["pois"]["random"]["count"] == 5
     assert cfg["action_mode"] == "velocity" and cfg["action_hold"] == 5
     assert cfg["time_feature"] is False and cfg["gamma"] == 0.98
+    assert cfg["poi_order"] == "heat" and cfg["n_pois"] == 5
     assert cfg["net_arch"] == [128, 128] and cfg["keep"] == "best"
     env = parallel_env("campaign_scenario", action_mode="velocity", duration=2.0)
     obs, infos = env.reset(seed=1234)
@@ -157,3 +160,18 @@ def test_training_without_observation_normalisation_deploys_raw(tmp_path):
     pol = LearnedPolicy(out)
     o = np.full(12, 3.0, np.float32)
     np.testing.assert_array_equal(pol.normalize(o), o)  # raw, as trained
+
+
+def test_shipped_model_is_ten_times_below_hovering_on_held_out_seeds():
+    """Step 3's line on the 30 scenarios of docs/learned.md (seeds 1000-1029, used neither
+    in training nor in the model selection), through LearnedPolicy's own observation view
+    and normalisation, on the batched env (the same costs as the PettingZoo env's)."""
+    from agents.learned import LearnedPolicy
+
+    pol = LearnedPolicy(SHIPPED)
+    hold = pol.action_hold
+    learned = heat_cost(pol.normalized_action, "campaign_scenario", 30, 1000, action_hold=hold)
+    hover = heat_cost(lambda o: np.zeros((o.shape[0], 3), np.float32), "campaign_scenario",
+                      30, 1000, action_hold=hold)
+    assert learned.mean() * 10 <= hover.mean()
+    assert np.all(learned < hover)

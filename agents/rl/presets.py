@@ -4,6 +4,9 @@
 (docs/learned.md, "The learning ladder"): 64 copies of the batched env, velocity actions
 held for 5 control periods (one decision every 0.25 s), 50 s training episodes with
 ``t / T`` removed from the observation (the policy is deployed on 150 s episodes),
+the POI blocks of the observation sorted hottest first for the learner
+(:func:`agents.rl.observation.sort_pois_by_heat`; the random POIs are a set, and the sort
+was the change that made this scenario learnable within the budget),
 gamma = 0.98 (a horizon of about 50 decisions, 12.5 s), two hidden layers of 128 for
 the policy and the value, PPO rollouts of 64 decisions per copy, minibatch 512,
 observation and reward normalisation, and the model of the lowest mean heat cost on
@@ -20,6 +23,7 @@ __all__ = ["PRESETS"]
 PRESETS: dict[str, dict[str, Any]] = {
     "campaign": {
         "n_envs": 64, "action_hold": 5, "duration": 50.0, "time_feature": False,
+        "poi_order": "heat",
         "gamma": 0.98, "net_arch": [128, 128], "n_steps": 64, "batch_size": 512,
         "norm_obs": True, "norm_reward": True, "heat_eval_episodes": 16,
         "heat_eval_freq": 100_000, "keep": "best",
