@@ -146,7 +146,9 @@ venv.close()'''),
                "(seeds `seed + 10000`, ...); their heat cost $\\int \\xi^T H \\xi\\, dt$ "
                "(the return divided by $-$`reward_scale`) is drawn against the env steps in "
                "`learning_curve.png`, with the NMPC's, the PTF's and hovering's cost on the "
-               "same episodes as horizontal lines (measured once, before training)."),
+               "same episodes as horizontal lines (measured once, before training). "
+               "`poi_order=\"heat\"` shows the learner the POIs hottest first: the POIs are "
+               "random, and that view is what makes them learnable (`docs/learned.md`)."),
         ("code", '''import json
 
 from IPython.display import Image, display
@@ -156,7 +158,7 @@ model_dir = train("configs/campaign_scenario.yaml", algo="ppo",
                   timesteps=2048 if FAST else 400_000, seed=0, out="runs/notebook_ppo",
                   n_envs=8 if FAST else 64, action_hold=5, n_steps=64 if FAST else 32,
                   batch_size=256, eval_freq=1024 if FAST else 50_000, n_eval_episodes=2,
-                  duration=10.0 if FAST else 60.0, progress_bar=not FAST)
+                  duration=10.0 if FAST else 60.0, poi_order="heat", progress_bar=not FAST)
 meta = json.loads((model_dir / "train_config.json").read_text())
 print("saved", model_dir, f"({meta['timesteps']} steps, {meta['env_steps_per_s']:.0f} steps/s)")
 for name, ref in meta["references"].items():
