@@ -11,7 +11,7 @@ runs it) and ``hover`` on each seed (T = 150 s by default) through
 T_f, T_n, T_o, V and the integrated heat cost (with its median), and the paired wins of
 the learned policy (lower heat cost on the same seed). ``--json`` writes the per-run
 rows; ``--reuse`` reads rows of an earlier run and runs only the (controller, seed) pairs
-it lacks.
+it lacks (a ``learned`` row counts only for the model it names).
 """
 
 from __future__ import annotations
@@ -45,8 +45,10 @@ def main(argv: list[str] | None = None) -> int:
              "ptf": ("ptf", ptf_kwargs), "hover": ("hover", None)}
     rows = []
     if args.reuse and Path(args.reuse).exists():
+        # a learned row is reused only for the same model (rows without one are not)
         rows = [r for r in json.loads(Path(args.reuse).read_text())
-                if r["controller"] in args.controllers and r["seed"] in seeds]
+                if r["controller"] in args.controllers and r["seed"] in seeds
+                and (r["controller"] != "learned" or r.get("model") == args.model)]
     have = {(r["controller"], r["seed"]) for r in rows}
     for seed in seeds:
         for name in args.controllers:
@@ -57,7 +59,8 @@ def main(argv: list[str] | None = None) -> int:
                             policy_kwargs=kwargs)
             m = traj.metrics()
             rows.append({"controller": name, "seed": seed, "T_f": m.T_f, "T_n": m.T_n,
-                         "T_o": m.T_o, "V": m.V, "cost": float(np.sum(traj.cost))})
+                         "T_o": m.T_o, "V": m.V, "cost": float(np.sum(traj.cost)),
+                         **({"model": args.model} if name == "learned" else {})})
             if args.json:
                 Path(args.json).write_text(json.dumps(rows, indent=2))
     print(f"seeds {lo}-{hi}, T = {args.duration:g} s, mean ± std (median of the cost)")
