@@ -24,8 +24,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,74 +40,11 @@ from .evaluation import (
 )
 from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
 from .observation import POI_ORDERS
+from .run_support import process_state, progress_callback, time_limit_callback
 
 __all__ = ["ALGOS", "learning_curve", "train"]
 
 ALGOS = ("ppo", "sac")
-
-
-def _progress_callback(total: int):
-    """A tqdm progress bar over env steps (SB3's own bar needs ``rich``)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm.auto import tqdm
-
-    class TqdmCallback(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, unit="step", desc="train", dynamic_ncols=True,
-                            mininterval=2.0)
-
-        def _on_step(self) -> bool:
-            self.bar.update(self.training_env.num_envs)
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.close()
-
-    return TqdmCallback()
-
-
-def _time_limit_callback(seconds: float):
-    """Stop learning (at the end of the current step) after ``seconds`` of wall time."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class TimeLimit(BaseCallback):
-        """``completed``: env steps of the rollouts the model was updated on."""
-
-        def _on_training_start(self) -> None:
-            self.t0 = time.perf_counter()
-            self.completed = 0
-
-        def _on_rollout_start(self) -> None:
-            self.completed = self.model.num_timesteps
-
-        def _on_step(self) -> bool:
-            return time.perf_counter() - self.t0 < seconds
-
-    return TimeLimit()
-
-
-@contextmanager
-def _process_state(torch_threads: int) -> Iterator[None]:
-    """Set torch's thread count for training; restore it and the global RNGs afterwards.
-
-    Both are process-wide: SB3 seeds Python's, NumPy's and torch's global generators
-    when a model is made with a seed, and torch's thread count holds for every thread.
-    """
-    import random
-
-    import numpy as np
-    import torch
-
-    threads = torch.get_num_threads()
-    states = random.getstate(), np.random.get_state(), torch.get_rng_state()
-    torch.set_num_threads(int(torch_threads))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-        random.setstate(states[0])
-        np.random.set_state(states[1])
-        torch.set_rng_state(states[2])
 
 
 def _check_args(algo: str, timesteps: int, n_envs: int, duration: float | None) -> None:
@@ -298,9 +234,9 @@ def train(
     n_agents = len(scenario.agent_names)
 
     policy_kwargs = {"net_arch": list(net_arch)} if net_arch else None
-    limiter = _time_limit_callback(float(time_limit)) if time_limit is not None else None
+    limiter = time_limit_callback(float(time_limit)) if time_limit is not None else None
     try:
-        with _process_state(torch_threads):
+        with process_state(torch_threads):
             if algo == "ppo":
                 n_steps = int(n_steps or max(64, 2048 // slots))
                 model = PPO("MlpPolicy", venv, n_steps=n_steps,
@@ -338,7 +274,7 @@ def train(
                     time_feature=time_feature, duration=None, poi_order=poi_order)
                 callbacks.append(heat_eval)
             if progress_bar:
-                callbacks.append(_progress_callback(int(timesteps)))
+                callbacks.append(progress_callback(int(timesteps)))
             if limiter is not None:
                 callbacks.append(limiter)
             t0 = time.perf_counter()

@@ -24,7 +24,6 @@ Rewards pass through every layer unchanged (SuperSuit stores them as float32).
 from __future__ import annotations
 
 import copy
-
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
