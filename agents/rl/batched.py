@@ -20,7 +20,7 @@ from heatmon_env import bezier
 from heatmon_env.scenario import Scenario
 
 from .action_map import ACTION_MODES, ActionMap
-from .observation import learner_view
+from .observation import POI_ORDERS, learner_view
 
 __all__ = ["NormalizedActionVecEnv", "make_batched_vec_env"]
 
@@ -57,9 +57,9 @@ class NormalizedActionVecEnv(VecEnvWrapper):
         self.batch = batch
         self.action_hold = int(action_hold)
         self.time_feature = bool(time_feature)
-        self.poi_order = str(poi_order)
-        learner_view(np.zeros(venv.observation_space.shape), poi_order=self.poi_order,
-                     n_pois=batch.world.m)  # refuses a bad poi_order before any step
+        if poi_order not in POI_ORDERS:
+            raise ValueError(f"poi_order: must be one of {POI_ORDERS}, got {poi_order!r}")
+        self.poi_order = poi_order
         n_steps = batch.scenario.n_steps
         if self.action_hold < 1 or n_steps % self.action_hold:
             raise ValueError(f"action_hold: must be >= 1 and divide the episode's {n_steps}"
