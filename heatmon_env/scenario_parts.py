@@ -40,10 +40,30 @@ from pydantic import (
 
 from .limits import MAX_LENGTH, MAX_POIS, MIN_SPREAD
 
-__all__ = ["Area", "Coord", "HeatGains", "Length", "LengthOrList", "NoFlyZone", "NonNegative",
-           "NonNegativeOrList", "POIs", "Positive", "PositiveOrList", "RandomPOIs", "Real",
-           "SafetyConfig", "ScalarOrList", "Spread", "SpreadOrList", "Vec", "bounded",
-           "finite_number", "short_repr"]
+__all__ = [
+    "PAPER_ROWS",
+    "Area",
+    "Coord",
+    "HeatGains",
+    "Length",
+    "LengthOrList",
+    "NoFlyZone",
+    "NonNegative",
+    "NonNegativeOrList",
+    "POIs",
+    "Positive",
+    "PositiveOrList",
+    "RandomPOIs",
+    "Real",
+    "SafetyConfig",
+    "ScalarOrList",
+    "Spread",
+    "SpreadOrList",
+    "Vec",
+    "bounded",
+    "finite_number",
+    "short_repr",
+]
 
 
 def finite_number(gt: float | None = None, ge: float | None = None,
@@ -264,8 +284,16 @@ class SafetyConfig(_Strict):
     for a UAV at most ``1 / sqrt(a_max / 2)`` (cubic) or ``sqrt(a_max / 2)`` (linear), and
     ``gamma1`` with ``hocbf`` walls or zones at most what ``a_max`` can brake on the map
     (:mod:`heatmon_env.scenario_safety` checks these and the physics step).
+
+    ``profile: paper`` sets the rows as the paper prints them (:data:`PAPER_ROWS`:
+    collision rows (23) from the others' current positions, walls (24) and no-fly zones
+    (32)-(34) as HOCBFs with ``gamma1 = gamma2 = 0.7`` and the cubic class-K term of (34));
+    a row it sets may be repeated with the same value, a different value is refused.
     """
 
+    profile: Literal["paper"] | None = Field(
+        default=None, exclude_if=lambda p: p is None,
+        description="'paper': the paper's rows (PAPER_ROWS); none: the fields as given")
     enabled: bool = True
     collision: bool = True
     boundary: bool = True
@@ -282,6 +310,35 @@ class SafetyConfig(_Strict):
     no_fly_model: Literal["braking", "hocbf"] = "hocbf"
     class_k: Literal["cubic", "linear"] = "cubic"
     gamma_braking: Positive = 1.0
+
+    @model_validator(mode="before")
+    @classmethod
+    def _profile(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or data.get("profile") != "paper":
+            return data
+        data = dict(data)
+        for key, value in PAPER_ROWS.items():
+            given = data.setdefault(key, value)
+            if not _same(given, value):
+                raise ValueError(f"{key}: profile 'paper' sets {value!r}, got {given!r}"
+                                 f" (drop the field or the profile)")
+        return data
+
+
+def _same(given: Any, value: Any) -> bool:
+    """``given`` (as a file gives it: ``"0.70"`` for 0.7) equals the profile's ``value``."""
+    if isinstance(value, float) and not isinstance(given, bool):
+        try:
+            return float(given) == value
+        except (TypeError, ValueError):
+            return False
+    return given == value
+
+
+#: The safety rows of the paper (Sec. III-F, V-A), set by ``SafetyConfig.profile: paper``.
+PAPER_ROWS: dict[str, Any] = {"collision_model": "paper", "boundary_model": "hocbf",
+                              "no_fly_model": "hocbf", "class_k": "cubic",
+                              "gamma1": 0.7, "gamma2": 0.7}
 
 
 class NoFlyZone(_Strict):

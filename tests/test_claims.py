@@ -7,13 +7,20 @@ import pandas as pd
 import pytest
 
 import heatmon.campaign as cp
-from heatmon.campaign.claims import CLAIM_COLUMNS, claims_summary, claims_table
+from heatmon.campaign.claims import (
+    CLAIM_COLUMNS,
+    PAPER_INTERACTIONS,
+    claims_summary,
+    claims_table,
+    lines_cross,
+)
 
 # cell means (NMPC, PTF) per M of a synthetic campaign, chosen so that some claims hold
 # and others do not:
 MEANS = {
-    # V: similar at M = 5, PTF rising with M, NMPC flat -> every V claim holds
-    "V": {"nmpc": (0.50, 0.50, 0.50), "ptf": (0.50, 0.62, 0.74)},
+    # V: similar at M = 5 (the NMPC just below: the lines do not cross), PTF rising with M,
+    # NMPC flat -> every V claim holds but the NMPC's own change with M
+    "V": {"nmpc": (0.49, 0.50, 0.50), "ptf": (0.50, 0.62, 0.74)},
     # A: the NMPC is the rougher one -> "smoother" does not hold
     "A": {"nmpc": (1.00, 1.00, 1.00), "ptf": (0.50, 0.50, 0.50)},
     # T_f: PTF worse at every M -> "differs at M = 5" holds, "the same at 7, 9" does not
@@ -76,17 +83,38 @@ def test_a_claim_that_holds_and_one_that_does_not():
     assert t.loc["abstract.outperforms", "holds"] is False
     assert t.loc["abstract.lower_V", "holds"] is True
     assert t.loc["ks", "holds"] in (True, False)
+    # a claim the earlier table lacked: the PTF's T_f flat while its V rises (holds)
+    assert t.loc["T_f.no_rise_ptf", "holds"] is True
     line = claims_summary(t.reset_index())
     assert "do not" in line and "A.smoother" in line and "T_f.ctrl_large_M" in line
 
 
+def test_lines_cross_on_synthetic_gaps():
+    assert lines_cross([-20.0, -5.0, 10.0])  # the sides swap between levels
+    assert lines_cross([3.0, -1.0, 2.0])
+    assert not lines_cross([-20.0, -18.5, -9.8])  # opposite trends, no crossing
+    assert not lines_cross([-2.0, 0.0, -1.0])  # touching is not crossing
+    assert not lines_cross([0.0, 0.0, 0.0])
+
+
 def test_interaction_shapes_and_bounds():
-    # T_f with opposite trends (disordinal), strong enough for p < 0.01
-    means = {**MEANS, "T_f": {"nmpc": (20.0, 25.0, 30.0), "ptf": (40.0, 35.0, 30.0)}}
+    # T_f: the lines cross between M = 7 and 9 (disordinal), strong enough for p < 0.01
+    means = {**MEANS, "T_f": {"nmpc": (20.0, 25.0, 30.0), "ptf": (40.0, 30.0, 20.0)}}
     t = table(frame(1, means=means))
     assert t.loc["T_f.interaction", "holds"] is True
-    assert t.loc["T_f.shape", "holds"] is True and "(disordinal)" in t.loc["T_f.shape",
-                                                                             "campaign"]
+    assert t.loc["T_f.shape", "holds"] is True
+    assert "(lines cross: disordinal)" in t.loc["T_f.shape", "campaign"]
+    # opposite trends but the NMPC lower at every M: the lines do not cross, so the
+    # interaction is ordinal and the paper's "disordinal" does not hold
+    apart = {**MEANS, "T_f": {"nmpc": (20.0, 22.0, 24.0), "ptf": (40.0, 35.0, 30.0)}}
+    ta = table(frame(1, means=apart))
+    assert ta.loc["T_f.interaction", "holds"] is True
+    assert ta.loc["T_f.shape", "holds"] is False
+    assert "(no crossing: ordinal)" in ta.loc["T_f.shape", "campaign"]
+    # T_n's interaction bound is the printed p = 0.01, as the others': a p of about 0.03
+    # does not meet it (the earlier reading took 0.05)
+    assert PAPER_INTERACTIONS["T_n"][2] == 0.01
+    assert all(b == 0.01 for _, _, b, _ in PAPER_INTERACTIONS.values())
     # no interaction at all in T_f: the interaction claim fails, the shape one too
     flat = {**MEANS, "T_f": {"nmpc": (20.0, 20.0, 20.0), "ptf": (20.0, 20.0, 20.0)}}
     t2 = table(frame(5, means=flat))
@@ -95,6 +123,9 @@ def test_interaction_shapes_and_bounds():
     vflat = {**MEANS, "V": {"nmpc": (0.5, 0.5, 0.5), "ptf": (0.5, 0.5, 0.5)}}
     t3 = table(frame(3, means=vflat))
     assert t3.loc["V.M_ptf", "holds"] is False
+    assert t3.loc["V.M_nmpc", "holds"] is False  # the NMPC's V flat in M too
+    vup = {**MEANS, "V": {"nmpc": (0.40, 0.50, 0.60), "ptf": (0.50, 0.62, 0.74)}}
+    assert table(frame(3, means=vup)).loc["V.M_nmpc", "holds"] is True
     assert t3.loc["V.ctrl_large_M", "holds"] is False
     assert t3.loc["abstract.lower_V", "holds"] is False
 
@@ -132,3 +163,32 @@ def test_one_replicate_leaves_the_findings_undecided_as_the_claims():
     from heatmon.campaign.report import _fmt
 
     assert {r[-1] for r in _fmt(find)} == {"n/a"}
+
+
+def test_v_explains_tf_reads_the_slope_within_m():
+    """T_f ~ V + C(M) over the PTF runs: a faster run with a smaller T_f holds, T_f
+    independent of V does not."""
+    df = frame(6)
+    rng = np.random.default_rng(6)
+    ptf = df["controller"] == "ptf"
+    df.loc[ptf, "V"] = 0.5 + 0.05 * rng.standard_normal(int(ptf.sum()))
+    df.loc[ptf, "T_f"] = 60.0 - 40.0 * df.loc[ptf, "V"] + rng.standard_normal(int(ptf.sum()))
+    t = table(df)
+    assert t.loc["T_f.V_explains", "holds"] is True
+    assert "slope -" in t.loc["T_f.V_explains", "campaign"]
+    df.loc[ptf, "T_f"] = 40.0 + 2.0 * rng.standard_normal(int(ptf.sum()))
+    assert table(df).loc["T_f.V_explains", "holds"] is False
+
+
+def test_lilliefors_beside_ks_rejects_what_ks_with_estimated_parameters_passes():
+    """A skewed cell: the paper's KS (estimated mean and deviation) passes it, Lilliefors'
+    test (the right null for estimated parameters) does not; both rows in the table."""
+    df = frame(7)
+    rng = np.random.default_rng(7)
+    cell = (df["controller"] == "ptf") & (df["M"] == 9)
+    df.loc[cell, "T_f"] = 30.0 + 5.0 * rng.exponential(size=int(cell.sum()))
+    ks = cp.ks_per_cell(df, ["T_f"]).set_index(["controller", "M"])
+    assert ks.loc[("ptf", 9), "p"] > 0.05 > ks.loc[("ptf", 9), "p_lilliefors"]
+    t = table(df)
+    assert t.loc["normality.lilliefors", "holds"] is False
+    assert "ptf/M=9/T_f" in t.loc["normality.lilliefors", "campaign"]

@@ -9,17 +9,29 @@ table in ``report.md`` is produced, never written by hand.
 
 Reading of the claims
 ---------------------
-* The M trend of a controller is the change of its cell mean from the smallest M to the
-  largest (5 to 9). An interaction is *disordinal* when the two controllers' trends have
-  opposite signs, *ordinal* when they have the same sign; "a greater change for PTF"
-  means ``|trend(PTF)| > |trend(NMPC)|``.
+* An interaction is *disordinal* when the two controllers' lines of cell means cross
+  within the M range (the difference NMPC - PTF takes both signs over the M levels),
+  *ordinal* otherwise. The M trend of a controller is the change of its cell mean from the
+  smallest M to the largest (5 to 9); "a greater change for PTF" means
+  ``|trend(PTF)| > |trend(NMPC)|``.
 * A pairwise claim uses the simple main effects: controllers within one M (paired t on the
   shared scenarios), M levels within one controller (Welch t), Holm-corrected over the
-  comparisons of one metric. "Differs" is ``p_holm < alpha``; "the same" is
-  ``p_holm >= alpha`` (no significant difference, which is not a proof of equality).
-  "Changes with M" is: some pair of M levels differs.
-* A p-value the paper bounds (``p < 0.01``) holds when the campaign's p is below that
-  bound; the interactions' F values are reported side by side, not tested.
+  comparisons of one metric (the correction is a parameter: the method sensitivity,
+  :mod:`heatmon.campaign.sensitivity`, reruns the claims with Bonferroni and Tukey's HSD).
+  "Differs" is ``p_adj < alpha``; "the same" is ``p_adj >= alpha`` (no significant
+  difference, which is not a proof of equality). "Changes with M" is: some pair of M
+  levels differs.
+* A p-value the paper prints as a bound or a value (``p < 0.01``, ``p = 0.01``) holds when
+  the campaign's p is below 0.01; the interactions' F values are reported side by side,
+  not tested.
+* "The notable increase of V [with M for PTF] explains why T_f does not show a clear
+  increasing trend": three testable parts -- PTF's V rises (``V.M_ptf``), PTF's T_f does
+  not rise significantly from the smallest M to the largest (``T_f.no_rise_ptf``), and,
+  within the PTF runs at fixed M, a faster run leaves the POIs uncovered for less
+  (``T_f.V_explains``: OLS ``T_f ~ V + C(M)``, slope < 0 with p < alpha).
+* Normality: the paper's one-sample KS test with the cell's own mean and deviation, and
+  Lilliefors' test (the KS statistic with the null distribution for estimated parameters)
+  beside it; the paper's claim is the KS one.
 * The smoothness claim uses the metric ``A`` (time-mean ``||a_xy||``,
   :mod:`heatmon_env.metrics`): the NMPC is smoother at an M when its ``A`` is lower and
   the difference significant.
@@ -37,131 +49,37 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .claims_data import (
+    CLAIM_COLUMNS,
+    PAPER_INTERACTIONS,
+    PAPER_METRICS,
+    Row,
+    _cell_mean,
+    _ctrl_pair,
+    _Data,
+    _fmt,
+    _fp,
+    _has,
+    _interaction,
+    _m_pairs,
+    _row,
+    _trend,
+    controller_names,
+    lines_cross,
+)
+
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["CLAIM_COLUMNS", "claims_summary", "claims_table", "controller_names"]
+
+__all__ = ["CLAIM_COLUMNS", "claims_summary", "claims_table", "controller_names",
+           "lines_cross"]
 
 log = logging.getLogger(__name__)
-
-CLAIM_COLUMNS = ("id", "source", "claim", "paper", "campaign", "holds")
-PAPER_METRICS = ("T_f", "T_n", "T_o", "V")
-# the paper's interactions: F, the p it prints, the bound a p must meet, the shape
-PAPER_INTERACTIONS: dict[str, tuple[float, str, float, str]] = {
-    "T_f": (6.43, "p < 0.01", 0.01, "disordinal"),
-    "T_n": (4.19, "p = 0.01", 0.05, "ordinal, greater change for PTF"),
-    "T_o": (4.61, "p < 0.01", 0.01, "ordinal, less marked change for PTF"),
-    "V": (43.03, "p < 0.01", 0.01, "ordinal, greater change for PTF"),
-}
-
-
-@dataclass
-class _Data:
-    df: pd.DataFrame
-    anova: pd.DataFrame
-    effects: pd.DataFrame
-    ks: pd.DataFrame
-    nmpc: str
-    ptf: str
-    m_levels: list
-    alpha: float
-
-
-def _fmt(x: float | None, digits: int = 3) -> str:
-    if x is None or not np.isfinite(x):
-        return "n/a"
-    return f"{x:.{digits}g}"
-
-
-def _fp(p: float | None) -> str:
-    if p is None or not np.isfinite(p):
-        return "p n/a"
-    return f"p = {p:.2g}" if p >= 1e-3 else f"p = {p:.1e}"
-
-
-def controller_names(df: pd.DataFrame, nmpc: str | None = None,
-                     ptf: str | None = None) -> tuple[str | None, str | None]:
-    """The NMPC and PTF levels of the controller factor.
-
-    Given names are kept; otherwise a level named ``nmpc`` / ``ptf``, else the first level
-    whose policy spec is ``nmpc`` / ``ptf`` (a sensitivity design may name them
-    ``nmpc_kv2``, ``ptf_v06``). None when there is none.
-    """
-    names = sorted(map(str, df["controller"].dropna().unique()))
-
-    def pick(given: str | None, spec: str) -> str | None:
-        if given is not None:
-            return given if given in names else None
-        if spec in names:
-            return spec
-        if "policy" in df.columns:
-            hit = sorted(map(str, df.loc[df["policy"].astype(str) == spec,
-                                         "controller"].unique()))
-            if hit:
-                return hit[0]
-        return None
-
-    return pick(nmpc, "nmpc"), pick(ptf, "ptf")
-
-
-def _cell_mean(d: _Data, metric: str, ctrl: str, m: Any) -> float:
-    x = d.df[(d.df["controller"].astype(str) == ctrl) & (d.df["M"] == m)][metric].dropna()
-    return float(x.mean()) if len(x) else float("nan")
-
-
-def _trend(d: _Data, metric: str, ctrl: str) -> float:
-    return _cell_mean(d, metric, ctrl, d.m_levels[-1]) - _cell_mean(d, metric, ctrl,
-                                                                      d.m_levels[0])
-
-
-def _ctrl_pair(d: _Data, metric: str, m: Any) -> tuple[float, float, float] | None:
-    """(NMPC mean, PTF mean, p_holm) of the controllers' comparison within M = m."""
-    e = d.effects
-    if e is None or e.empty:
-        return None
-    e = e[(e["metric"] == metric) & (e["compare"] == "controller") & (e["level"] == m)]
-    for _, r in e.iterrows():
-        if str(r["A"]) == d.nmpc and str(r["B"]) == d.ptf:
-            return float(r["mean_A"]), float(r["mean_B"]), float(r["p_holm"])
-        if str(r["A"]) == d.ptf and str(r["B"]) == d.nmpc:
-            return float(r["mean_B"]), float(r["mean_A"]), float(r["p_holm"])
-    return None
-
-
-def _m_pairs(d: _Data, metric: str, ctrl: str) -> list[tuple[Any, Any, float, float, float]]:
-    """(M_a, M_b, mean_a, mean_b, p_holm) of every M pair within one controller."""
-    e = d.effects
-    if e is None or e.empty:
-        return []
-    e = e[(e["metric"] == metric) & (e["compare"] == "M") & (e["level"].astype(str) == ctrl)]
-    return [(r["A"], r["B"], float(r["mean_A"]), float(r["mean_B"]), float(r["p_holm"]))
-            for _, r in e.iterrows()]
-
-
-def _interaction(d: _Data, metric: str) -> tuple[float, float] | None:
-    a = d.anova
-    if a is None or a.empty:
-        return None
-    r = a[(a["metric"] == metric) & (a["effect"] == "controller:M")]
-    return (float(r["F"].iloc[0]), float(r["p"].iloc[0])) if len(r) else None
-
-
-def _has(d: _Data, metric: str) -> bool:
-    return metric in d.df.columns and bool(d.df[metric].notna().any())
-
-
-Row = dict[str, Any]
-
-
-def _row(cid: str, source: str, claim: str, paper: str, campaign: str,
-         holds: bool | None) -> Row:
-    return {"id": cid, "source": source, "claim": claim, "paper": paper,
-            "campaign": campaign, "holds": holds}
 
 
 def _ks_claim(d: _Data) -> list[Row]:
@@ -173,10 +91,40 @@ def _ks_claim(d: _Data) -> list[Row]:
     tested = k[k["p"].notna()]
     fail = tested[tested["p"] < d.alpha]
     names = ", ".join(f"{r.controller}/M={r.M}/{r.metric}" for r in fail.itertuples())
-    return [_row("ks", "Sec. VII", "all data pass the one-sample KS test (T_f, T_n, T_o, V)",
+    rows = [_row("ks", "Sec. VII", "all data pass the one-sample KS test (T_f, T_n, T_o, V)",
                  "all cells pass", f"{len(tested) - len(fail)} of {len(tested)} cells pass"
                  + (f" (failing: {names})" if names else ""),
                  bool(len(fail) == 0) if len(tested) else None)]
+    if "p_lilliefors" in k.columns:
+        lt = k[k["p_lilliefors"].notna()]
+        lf = lt[lt["p_lilliefors"] < d.alpha]
+        names = ", ".join(f"{r.controller}/M={r.M}/{r.metric}" for r in lf.itertuples())
+        rows.append(_row(
+            "normality.lilliefors", "check", "the same cells pass Lilliefors' test (KS with"
+            " estimated mean and deviation, the exact null)", "(not in the paper)",
+            f"{len(lt) - len(lf)} of {len(lt)} cells pass" + (f" (failing: {names})"
+                                                              if names else ""),
+            bool(len(lf) == 0) if len(lt) else None))
+    return rows
+
+
+def _v_explains_tf(d: _Data) -> Row:
+    """Within the PTF runs at fixed M, a faster run has a smaller T_f (OLS slope < 0)."""
+    import statsmodels.formula.api as smf
+
+    claim = ("T_f: a faster PTF run leaves the POIs uncovered for less (T_f ~ V + C(M) over"
+             " the PTF runs, slope < 0)")
+    paper = "moving faster, less time far from the POIs"
+    if not (_has(d, "V") and _has(d, "T_f")):
+        return _row("T_f.V_explains", "Sec. VII", claim, paper, "n/a", None)
+    x = d.df[d.df["controller"].astype(str) == d.ptf][["T_f", "V", "M"]].dropna()
+    if len(x) < len(d.m_levels) + 3 or x["V"].std() == 0:
+        return _row("T_f.V_explains", "Sec. VII", claim, paper, "n/a", None)
+    fit = smf.ols("T_f ~ V + C(M)", data=x.assign(M=x["M"].astype(str))).fit()
+    slope, pv = float(fit.params["V"]), float(fit.pvalues["V"])
+    return _row("T_f.V_explains", "Sec. VII", claim, paper,
+                f"slope {slope:+.3g} s per m/s over {len(x)} runs, {_fp(pv)}",
+                bool(slope < 0 and pv < d.alpha))
 
 
 def _interaction_claims(d: _Data) -> list[Row]:
@@ -197,20 +145,21 @@ def _interaction_claims(d: _Data) -> list[Row]:
                          bool(p < bound)))
         tn, tp = _trend(d, metric, d.nmpc), _trend(d, metric, d.ptf)
         lo, hi = d.m_levels[0], d.m_levels[-1]
-        text = f"M {lo}->{hi}: NMPC {tn:+.3g}, PTF {tp:+.3g}"
-        if not (np.isfinite(tn) and np.isfinite(tp)):
+        gaps = [_cell_mean(d, metric, d.nmpc, m) - _cell_mean(d, metric, d.ptf, m)
+                for m in d.m_levels]
+        text = (f"M {lo}->{hi}: NMPC {tn:+.3g}, PTF {tp:+.3g}; NMPC - PTF "
+                + " / ".join(f"{g:+.3g}" for g in gaps))
+        if not (np.isfinite(tn) and np.isfinite(tp) and np.all(np.isfinite(gaps))):
             holds = None
-        elif shape == "disordinal":
-            holds = bool(np.sign(tn) != np.sign(tp) and tn != 0 and tp != 0)
         else:
-            same = bool(np.sign(tn) == np.sign(tp))
-            if "greater change for PTF" in shape:
-                holds = same and abs(tp) > abs(tn)
+            crossing = lines_cross(gaps)
+            if shape == "disordinal":
+                holds = crossing
+            elif "greater change for PTF" in shape:
+                holds = not crossing and abs(tp) > abs(tn)
             else:
-                holds = same and abs(tp) < abs(tn)
-        if holds is not None:
-            kind = "disordinal" if np.sign(tn) != np.sign(tp) else "ordinal"
-            text += f" ({kind})"
+                holds = not crossing and abs(tp) < abs(tn)
+            text += " (lines cross: disordinal)" if crossing else " (no crossing: ordinal)"
         rows.append(_row(f"{metric}.shape", "Sec. VII", f"{metric}: interaction {shape}",
                          shape, text, holds))
     return rows
@@ -221,7 +170,7 @@ def _pair_text(d: _Data, metric: str, m: Any) -> tuple[str, tuple | None]:
     if pr is None:
         return "n/a", None
     n, p_, ph = pr
-    return f"M={m}: NMPC {_fmt(n)} vs PTF {_fmt(p_)}, {_fp(ph)} (Holm)", pr
+    return f"M={m}: NMPC {_fmt(n)} vs PTF {_fmt(p_)}, {_fp(ph)} ({d.method})", pr
 
 
 def _controller_claim(d: _Data, cid: str, claim: str, paper: str, metric: str, ms: list,
@@ -241,7 +190,11 @@ def _controller_claim(d: _Data, cid: str, claim: str, paper: str, metric: str, m
 def _m_claim(d: _Data, cid: str, claim: str, paper: str, metric: str, ctrls: list[str],
              want_change: bool, bound: float | None = None,
              direction: int = 0) -> Row:
-    """M levels within each controller: some pair differs (``want_change``) or none."""
+    """M levels within each controller: some pair differs (``want_change``) or none.
+
+    With a ``direction`` (+1 rise, -1 fall) the test is on the extreme levels' pair: a
+    significant change that way (``want_change``), or none that way (not ``want_change``).
+    """
     if not _has(d, metric):
         return _row(cid, "Sec. VII", claim, paper, "n/a", None)
     texts, ok = [], []
@@ -257,10 +210,13 @@ def _m_claim(d: _Data, cid: str, claim: str, paper: str, metric: str, ctrls: lis
         changed = pmin < thr
         trend = _trend(d, metric, c)
         good = changed == want_change
-        if want_change and direction:
+        note = f"smallest {_fp(pmin)}"
+        if direction:
             ext = [p for a, b, *_x, p in pairs if {a, b} == {lo, hi}]
-            good = bool(ext and ext[0] < thr and np.sign(trend) == direction)
-        texts.append(f"{c}: M {lo}->{hi} {trend:+.3g}, smallest {_fp(pmin)} (Holm)")
+            way = bool(ext and ext[0] < thr and np.sign(trend) == direction)
+            good = way if want_change else not way
+            note = f"{lo} vs {hi} {_fp(ext[0]) if ext else 'p n/a'}"
+        texts.append(f"{c}: M {lo}->{hi} {trend:+.3g}, {note} ({d.method})")
         ok.append(bool(good))
     holds = None if None in ok or not ok else all(ok)
     return _row(cid, "Sec. VII", claim, paper, "; ".join(texts), holds)
@@ -324,7 +280,8 @@ def _overall_v(d: _Data) -> Row:
 
 def claims_table(df: pd.DataFrame, anova: pd.DataFrame, effects: pd.DataFrame,
                  ks: pd.DataFrame | None = None, alpha: float = 0.05,
-                 nmpc: str | None = None, ptf: str | None = None) -> pd.DataFrame:
+                 nmpc: str | None = None, ptf: str | None = None,
+                 p_column: str = "p_holm", method: str = "Holm") -> pd.DataFrame:
     """The claims of Sec. VII and of the abstract, each with the paper's and this
     campaign's figure and whether it holds (see the module docstring for the reading).
 
@@ -338,11 +295,15 @@ def claims_table(df: pd.DataFrame, anova: pd.DataFrame, effects: pd.DataFrame,
     effects : DataFrame
         The concatenated :func:`heatmon.campaign.simple_main_effects` of the metrics.
     ks : DataFrame, optional
-        :func:`heatmon.campaign.ks_per_cell`.
+        :func:`heatmon.campaign.ks_per_cell` (with its Lilliefors columns, a second row).
     alpha : float
         Significance level (the paper's 0.05).
     nmpc, ptf : str, optional
         The controller levels compared (see :func:`controller_names`).
+    p_column, method : str
+        The column of ``effects`` holding the corrected p-values, and the correction's
+        name for the texts (the paper's Holm; :mod:`heatmon.campaign.sensitivity` passes
+        Bonferroni's and Tukey's).
 
     Returns
     -------
@@ -357,11 +318,12 @@ def claims_table(df: pd.DataFrame, anova: pd.DataFrame, effects: pd.DataFrame,
         log.info("claims: no NMPC and PTF levels over two M levels; no claims table")
         return pd.DataFrame(columns=list(CLAIM_COLUMNS))
     d = _Data(df=df, anova=anova, effects=effects, ks=ks, nmpc=n_name, ptf=p_name,
-              m_levels=sorted(df["M"].unique().tolist()), alpha=alpha)
+              m_levels=sorted(df["M"].unique().tolist()), alpha=alpha, pcol=p_column,
+              method=method)
     lo, rest = d.m_levels[0], d.m_levels[1:]
     big = [m for m in d.m_levels if m != lo]
-    same = lambda n, p_, ph: ph >= alpha  # noqa: E731
-    nmpc_lower = lambda n, p_, ph: ph < alpha and n < p_  # noqa: E731
+    same = lambda n, p_, ph: ph >= alpha
+    nmpc_lower = lambda n, p_, ph: ph < alpha and n < p_
     rows: list[Row] = []
     rows += _ks_claim(d)
     rows += _interaction_claims(d)
@@ -394,6 +356,12 @@ def claims_table(df: pd.DataFrame, anova: pd.DataFrame, effects: pd.DataFrame,
     rows.append(_m_claim(d, "V.M_ptf", "V: PTF's V rises notably with M",
                          f"significant increase M {lo}->{d.m_levels[-1]}", "V", [d.ptf],
                          True, direction=+1))
+    rows.append(_m_claim(d, "V.M_nmpc", "V: changes with M for the NMPC too (a change for the"
+                         " number of POIs)", "significant", "V", [d.nmpc], True))
+    rows.append(_m_claim(d, "T_f.no_rise_ptf", "T_f: no clear increasing trend with M for"
+                         f" PTF (no significant rise M {lo}->{d.m_levels[-1]})",
+                         "no clear increasing trend", "T_f", [d.ptf], False, direction=+1))
+    rows.append(_v_explains_tf(d))
     rows.append(_controller_claim(
         d, "A.smoother", "NMPC attains smoother velocities (lower A = mean ||a_xy||)"
         " at every M", "smoother", "A", d.m_levels, nmpc_lower))
@@ -410,8 +378,8 @@ def claims_summary(claims: pd.DataFrame) -> str:
     if claims is None or claims.empty:
         return "Claims: no NMPC / PTF comparison over two M levels or more in these results."
     h = claims["holds"]
-    yes = int((h == True).sum())  # noqa: E712
-    no_ids = list(claims.loc[h == False, "id"])  # noqa: E712
+    yes = int((h == True).sum())
+    no_ids = list(claims.loc[h == False, "id"])
     undecided = int(h.isna().sum())
     text = f"Claims of Sec. VII and the abstract: {yes} of {len(claims)} hold, {len(no_ids)} do not"
     if undecided:

@@ -16,6 +16,8 @@ from heatmon_env.atomic import replacing, write_text
 from ._common import METRICS, CampaignError
 from .claims import claims_summary, claims_table, controller_names
 from .figures import fig_boxplots, fig_interaction
+from .methods import split_plot_anova
+from .sensitivity import method_sensitivity
 from .stats import (
     anova_table,
     describe_cells,
@@ -112,9 +114,12 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
 
     Writes ``report.md``, ``report.html``, ``fig10_boxplots.png``, ``fig11_interaction.png``
     and the tables as CSV (``descriptives.csv``, ``ks.csv``, ``anova.csv``,
-    ``simple_effects.csv``, ``findings.csv``, ``claims.csv``) into ``out``. The claims
-    table (:func:`heatmon.campaign.claims_table`) sets every claim of Sec. VII and of the
-    abstract beside this campaign's figure.
+    ``simple_effects.csv``, ``findings.csv``, ``claims.csv``, ``split_plot_anova.csv``,
+    ``sensitivity.csv``) into ``out``. The claims table
+    (:func:`heatmon.campaign.claims_table`) sets every claim of Sec. VII and of the abstract
+    beside this campaign's figure; the sensitivity table
+    (:func:`heatmon.campaign.sensitivity.method_sensitivity`) gives each verdict under the
+    split-plot ANOVA and the Bonferroni and Tukey corrections beside the paper's.
 
     The section "Safety" says how many runs left the safe set (violations measured from
     the true distances, per kind, and the closest approach), naming them; a run with
@@ -124,7 +129,7 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
     -------
     dict
         The tables as DataFrames (``descriptives, ks, anova, effects, findings, claims,
-        solver``), ``claims_summary`` (one line),
+        split_plot_anova, sensitivity, solver``), ``claims_summary`` (one line),
         the paths ``report_md``, ``report_html`` and, with ``figures``, ``fig10``, ``fig11``;
         ``safety``, the safety line, and ``unsafe_runs``, the runs that left the safe set.
 
@@ -165,6 +170,10 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
     claims = claims_table(pair_df, pair_anova, pair_effects, pair_ks, alpha=alpha,
                           nmpc=n_name, ptf=p_name)
     claims_line = claims_summary(claims)
+    sensitivity = method_sensitivity(pair_df, pair_anova, pair_effects, pair_ks, metrics,
+                                     alpha=alpha, nmpc=n_name, ptf=p_name)
+    split = (split_plot_anova(pair_df, metrics) if len(claims) and "replicate" in pair_df
+             and pair_df["controller"].nunique() == 2 else pd.DataFrame())
     solver = df.groupby(["controller", "M"], observed=True).agg(
         runs=("run_id", "count"), solve_ms_mean=("solve_time_mean", lambda s: 1e3 * s.mean()),
         solve_ms_median=("solve_time_median", lambda s: 1e3 * s.median()),
@@ -179,6 +188,7 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
     ).reset_index()
     for name, t in (("descriptives", desc), ("ks", ks), ("anova", anova),
                     ("simple_effects", effects), ("findings", findings), ("claims", claims),
+                    ("split_plot_anova", split), ("sensitivity", sensitivity),
                     ("solver", solver)):
         with replacing(out / f"{name}.csv") as tmp:
             t.to_csv(tmp, index=False)
@@ -208,6 +218,22 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
                   if untested else "") + (": failing " + ", ".join(
                    f"{r.controller}/M={r.M}/{r.metric}" for r in ks_fail.itertuples())
                    if len(ks_fail) else "."))
+    lt = ks[ks["normal_lilliefors"].notna()] if "normal_lilliefors" in ks else ks.iloc[:0]
+    lf = lt[~lt["normal_lilliefors"].astype(bool)]
+    ks_note += (f" Lilliefors' test (the same statistic with the null for estimated mean and"
+                f" deviation; the KS p above is far too large with estimated parameters):"
+                f" {len(lt) - len(lf)} of {len(lt)} cells pass" + (": failing " + ", ".join(
+                    f"{r.controller}/M={r.M}/{r.metric}" for r in lf.itertuples())
+                    if len(lf) else ".")) if len(lt) else ""
+    n_dep = int((sensitivity["depends"] == "yes").sum()) if len(sensitivity) else 0
+    sens_note = (
+        "Each claim's verdict under the paper's analysis (two-way ANOVA on independent runs,"
+        " pairwise comparisons Holm-corrected) and with one part changed: the interactions"
+        " from the split-plot ANOVA (controller within scenario), the pairwise comparisons"
+        " Bonferroni-corrected, or by Tukey's HSD over the cells (heatmon.campaign.sensitivity)."
+        f" Verdicts that depend on the method: {n_dep}"
+        + (" (" + ", ".join(sensitivity.loc[sensitivity["depends"] == "yes", "id"]) + ")"
+           if n_dep else "") + ".")
     others = sorted(set(map(str, df["controller"].unique())) - {n_name, p_name})
     pair_note = (f" Checked on the {n_name} and {p_name} runs alone (their own ANOVA and"
                  f" Holm family; the other levels, {', '.join(others)}, are in the tables"
@@ -230,6 +256,11 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
           " the paper's figure and this campaign's (heatmon.campaign.claims: pairwise results"
           f" Holm-corrected, alpha = {alpha}; 'the same' is no significant difference; A is"
           " the smoothness, time-mean ||a_xy||)."), claims),
+        ("Split-plot ANOVA (controller within scenario)",
+         ("The two controllers run on the same scenarios: M tested between scenarios, the"
+          " controller and the interaction against the scatter of the paired differences"
+          " (heatmon.campaign.methods.split_plot_anova)." + pair_note), split),
+        ("Method sensitivity of the claims", sens_note + pair_note, sensitivity),
         ("Solver and safety statistics", None, solver),
     ]
     md = [f"# Campaign report: {design.get('name', out.name)}", ""]
@@ -261,6 +292,7 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
     log.info("campaign report: %s", out / "report.md")
     return {"descriptives": desc, "ks": ks, "anova": anova, "effects": effects,
             "findings": findings, "claims": claims, "claims_summary": claims_line,
+            "split_plot_anova": split, "sensitivity": sensitivity,
             "solver": solver, "safety": safety_note,
             "unsafe_runs": n_unsafe, "report_md": out / "report.md",
             "report_html": out / "report.html", **figs}

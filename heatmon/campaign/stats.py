@@ -50,27 +50,34 @@ def describe_cells(df: pd.DataFrame, metrics: Sequence[str] = METRICS, a: str = 
 
 def ks_per_cell(df: pd.DataFrame, metrics: Sequence[str] = METRICS, a: str = "controller",
                 b: str = "M") -> pd.DataFrame:
-    """One-sample Kolmogorov-Smirnov test of normality per cell and metric.
+    """One-sample Kolmogorov-Smirnov test of normality per cell and metric, and Lilliefors'.
 
     The cell's data are standardised with its own mean and standard deviation and compared
-    with N(0, 1) (``scipy.stats.kstest``), as in Sec. VII. (With estimated parameters the
-    test is conservative; Lilliefors would be exact.) ``normal`` is ``p >= 0.05``.
+    with N(0, 1) (``scipy.stats.kstest``), as in Sec. VII: ``D, p, normal`` (``p >= 0.05``).
+    With estimated parameters that p is far too large (the test has little power);
+    Lilliefors' test takes the same statistic with the null distribution for estimated
+    parameters (``statsmodels.stats.diagnostic.lilliefors``): ``p_lilliefors`` and
+    ``normal_lilliefors`` beside it.
     """
     import pandas as pd
     from scipy import stats
+    from statsmodels.stats.diagnostic import lilliefors
 
     rows = []
     for (la, lb), g in df.groupby([a, b], observed=True, sort=True):
         for m in metrics:
             x = g[m].dropna().to_numpy(float)
             sd = np.std(x, ddof=1) if len(x) > 1 else 0.0
-            if len(x) < 3 or not np.isfinite(sd) or sd == 0:
-                d, p = np.nan, np.nan
-            else:
+            d = p = p_l = np.nan
+            if len(x) >= 3 and np.isfinite(sd) and sd > 0:
                 res = stats.kstest((x - x.mean()) / sd, "norm")
                 d, p = float(res.statistic), float(res.pvalue)
+                if len(x) >= 4:  # Lilliefors' table starts at n = 4
+                    p_l = float(lilliefors(x, dist="norm", pvalmethod="table")[1])
             rows.append({a: la, b: lb, "metric": m, "n": len(x), "D": d, "p": p,
-                         "normal": bool(p >= 0.05) if np.isfinite(p) else None})
+                         "normal": bool(p >= 0.05) if np.isfinite(p) else None,
+                         "p_lilliefors": p_l,
+                         "normal_lilliefors": bool(p_l >= 0.05) if np.isfinite(p_l) else None})
     return pd.DataFrame(rows)
 
 

@@ -84,6 +84,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         print(_undecided_na(res["claims"][["id", "paper", "campaign", "holds"]])
               .to_string(index=False))
     print(res["claims_summary"])
+    if len(res["sensitivity"]):
+        print("Method sensitivity (verdict per analysis):")
+        print(res["sensitivity"].drop(columns="claim").to_string(index=False))
     print(res["safety"])
     print(f"report: {res['report_md']} and {res['report_html']}")
     return 0
