@@ -59,6 +59,12 @@ def test_bonferroni_and_tukey_are_at_least_holm_and_name_the_same_comparisons():
     eff = pd.concat([cp.simple_main_effects(df, m) for m in ("V", "T_f")], ignore_index=True)
     bon = corrected_effects(eff, "bonferroni")
     assert (bon["p_adj"] >= bon["p_holm"] - 1e-15).all() and bon["p_adj"].le(1).all()
+    # each metric is its own family, also when the concatenation repeats index labels
+    repeated = pd.concat([cp.simple_main_effects(df, m) for m in ("V", "T_f")])
+    assert np.allclose(corrected_effects(repeated, "bonferroni")["p_adj"], bon["p_adj"])
+    v = eff[eff["metric"] == "V"]
+    assert np.allclose(bon.loc[bon["metric"] == "V", "p_adj"],
+                       np.minimum(1.0, v["p"] * len(v)))
     tk = tukey_effects(df, ["V", "T_f"])
     key = ["metric", "level", "compare", "A", "B"]
     merged = tk.merge(eff, on=key)

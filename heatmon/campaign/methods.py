@@ -102,7 +102,7 @@ def corrected_effects(effects: pd.DataFrame, method: str = "bonferroni",
     Holm), any ``statsmodels.stats.multitest.multipletests`` method."""
     from statsmodels.stats.multitest import multipletests
 
-    out = effects.copy()
+    out = effects.reset_index(drop=True)  # a concatenation may repeat index labels
     out["p_adj"] = np.nan
     for idx in out.groupby("metric").groups.values():
         p = out.loc[idx, "p"].to_numpy(float)
