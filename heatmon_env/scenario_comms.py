@@ -28,10 +28,11 @@ Ranges (one-line errors naming the field): ``radius > 0`` (required with ``range
 ``delay`` integers >= 0, ``0 <= drop_probability <= 1``, ``broadcast_period`` an integer
 >= 1, ``consensus_gain >= 0``, ``max_age > 0``; with the scenario, every ``edges`` entry
 names two distinct agents (a name or an index, never a boolean) and is given with
-``graph: fixed`` only, a ``delay`` matrix is N x N, and the consensus is stable for
-the largest delay d: ``kappa control_dt N < 2 sin(pi / (2 (2 d + 1)))`` (the Laplacian's
+``graph: fixed`` only, a ``delay`` matrix is N x N, and the gain is refused unless, for
+the largest delay d, ``kappa control_dt N < 2 sin(pi / (2 (2 d + 1)))`` (the Laplacian's
 largest eigenvalue is at most N; the bound is that of ``e(k+1) = e(k) - eps lambda
-e(k-d)``).
+e(k-d)``: exact for a fixed undirected graph with one delay on every link and no drops, a
+guard otherwise, ``docs/model.md``).
 """
 
 from __future__ import annotations

@@ -371,6 +371,17 @@ a visit is not spread as such. The two runs' trajectories differ, so their cover
 compare two different runs rather than isolate the consensus. Relaying the curves over the
 graph, or weighting the consensus by the age of each agent's news of each POI, are next steps
 this suggests; neither is implemented here.
+
+## Limits
+
+The consensus is checked, not proved, beyond one case: its gain bound is the exact stability
+condition for a fixed undirected graph with one delay on every link and every message delivered
+(`model.md`, "Without a ground station"); with drops, a delay matrix, a `range` graph or a
+`broadcast_period` above 1 it is a guard, and these runs measure the estimate error instead. A
+dynamic average consensus converges to the mean of the agents' local integrations, which is the
+true map only when every agent knows every robot's motion (the chain graph above shows the
+difference). The figures are {len(args.seeds)} seeds of one scenario, {args.duration:g} s each: a setting's mean resolves
+only differences larger than its seed-to-seed spread.
 """
 
 
