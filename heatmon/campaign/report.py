@@ -221,7 +221,7 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
     lt = ks[ks["normal_lilliefors"].notna()] if "normal_lilliefors" in ks else ks.iloc[:0]
     lf = lt[~lt["normal_lilliefors"].astype(bool)]
     ks_note += (f" Lilliefors' test (the same statistic with the null for estimated mean and"
-                f" deviation; the KS p above is far too large with estimated parameters):"
+                f" deviation; with estimated parameters the KS p is far too large):"
                 f" {len(lt) - len(lf)} of {len(lt)} cells pass" + (": failing " + ", ".join(
                     f"{r.controller}/M={r.M}/{r.metric}" for r in lf.itertuples())
                     if len(lf) else ".")) if len(lt) else ""
@@ -242,7 +242,7 @@ def analyze(out: str | Path, alpha: float = 0.05, figures: bool = True) -> dict[
         ("Design", header, None),
         ("Safety", safety_note, None),
         ("Cell descriptives", None, desc),
-        ("Normality (Kolmogorov-Smirnov per cell)", ks_note, ks),
+        ("Normality (Kolmogorov-Smirnov per cell, Lilliefors beside it)", ks_note, ks),
         ("Two-way ANOVA with interaction (type II)",
          "F and p of controller, M and their interaction per metric.", anova),
         ("Simple main effects (Holm-corrected per metric)",
