@@ -101,7 +101,7 @@ def test_scenario_settings_reach_the_solver():
 def test_first_solve_continuity_and_limits():
     """c0, c1, c2 follow (18)-(20) and the predicted motion respects (9)-(11)."""
     env = heatmon_env.parallel_env(CFG.format("single_uav"), duration=1.0)
-    pol = nmpc.NMPCPolicy(solver="sqp")
+    pol = nmpc.NMPCPolicy(solver="sqp", stats="full")
     obs, infos = env.reset(seed=0)
     pol.reset(env, "uav_0")
     info = infos["uav_0"]
@@ -371,7 +371,7 @@ def test_buffered_halfspace_constraint_holds():
     """(21): the predicted positions stay r_s behind the moving bisector plane."""
     env = heatmon_env.parallel_env(CFG.format("two_uav_experiment"), duration=0.5,
                                    **{"robots.1.start": [1.0, 2.0, 1.0]})
-    team = make_policy("nmpc", env.possible_agents, solver="sqp")
+    team = make_policy("nmpc", env.possible_agents, solver="sqp", stats="full")
     obs, infos = env.reset(seed=0)
     team.reset(env, seed=0)
     tf, dtc = env.scenario.horizon, env.scenario.control_dt
@@ -393,3 +393,26 @@ def test_buffered_halfspace_constraint_holds():
             assert lhs.max() <= 1e-4 + (slack > 0) * 1e-2, (ag, lhs.max())
         obs, _, _, _, infos = env.step(acts)
     assert all(s.failures == 0 for s in team.stats().values())
+
+
+def test_stats_levels_change_only_the_statistics():
+    """``stats="full"`` adds the cost terms and candidate scores; the curves are the same."""
+    with pytest.raises(ValueError, match=r"^NMPCPolicy: stats: must be one of lean, full,"
+                       r" got 'all'$"):
+        nmpc.NMPCPolicy(stats="all")
+    runs = {level: run("three_uav_kd1", 1.0, stats=level) for level in ("lean", "full")}
+    for key in ("p", "v", "cp"):
+        np.testing.assert_array_equal(runs["lean"][2][key], runs["full"][2][key])
+    lean = runs["lean"][1].stats()["uav_0"]
+    full = runs["full"][1].stats()["uav_0"]
+    assert lean.extra["stats_level"] == "lean" and "cost_terms" not in lean.extra
+    assert "candidate_scores" not in lean.extra and lean.solves == full.solves == 20
+    terms = full.extra["cost_terms"]
+    assert set(terms) == set(nmpc.COST_TERMS) and all(len(v) == 20 for v in terms.values())
+    assert all(t >= 0.0 for v in terms.values() for t in v)
+    scores = full.extra["candidate_scores"]
+    # scored every MULTISTART_PERIOD solves (no failure forces more), None in between
+    scored = [k for k, s in enumerate(scores) if s is not None]
+    assert scored == list(range(0, 20, nmpc.MULTISTART_PERIOD))
+    assert all(len(scores[k]) == nmpc.N_CANDIDATES for k in scored)
+    assert SolverStats.from_dict(json.loads(json.dumps(full.as_dict()))) == full

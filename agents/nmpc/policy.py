@@ -34,9 +34,12 @@ from .warm_start import WarmStart
 if TYPE_CHECKING:  # pragma: no cover
     from heatmon_env.parallel import HeatMonitoringEnv
 
-__all__ = ["NMPCPolicy"]
+__all__ = ["STATS_LEVELS", "NMPCPolicy"]
 
 F = NDArray[np.float64]
+
+#: The levels of ``NMPCPolicy(stats=...)``: ``lean`` (the default) and ``full``.
+STATS_LEVELS = ("lean", "full")
 
 
 @register_policy("nmpc")
@@ -103,15 +106,26 @@ class NMPCPolicy(Policy):
         Stall detection and escape (:mod:`agents.deadlock`): the escape scales the POI
         weights of H the problem is given (parameters only, the problem is unchanged).
         Default: detect and count (``stats().extra["deadlock"]``), change nothing.
+    stats : {"lean", "full"}
+        What ``stats()`` records beyond the solve times, iterations, status and success
+        of each solve. ``"lean"`` (the default): nothing that costs an evaluation.
+        ``"full"``: also the cost terms of each solution (``extra["cost_terms"]``, one
+        more evaluation of the NLP's terms per solve) and the warm start's candidate
+        scores (``extra["candidate_scores"]``). The decisions are the same either way.
     """
 
     action_mode = "bezier"
 
     trust_arguments = ("trust",)
 
-    def __init__(self, *, trust: bool = False, **options: Any) -> None:
+    def __init__(self, *, trust: bool = False, stats: str = "lean", **options: Any) -> None:
         if not isinstance(trust, bool):
             raise ValueError(f"NMPCPolicy: trust: must be true or false, got {trust!r}")
+        if stats not in STATS_LEVELS:
+            raise ValueError(f"NMPCPolicy: stats: must be one of {', '.join(STATS_LEVELS)},"
+                             f" got {stats!r}")
+        self.stats_level = stats
+        self._full = stats == "full"
         self.deadlock = deadlock_config(options.pop("deadlock", None), "NMPCPolicy")
         extra = options.get("solver_options")
         # the solver options are checked apart: the scenario may name the solver
@@ -138,7 +152,8 @@ class NMPCPolicy(Policy):
         self._iters: list[int] = []
         self._status: list[str] = []
         self._success: list[bool] = []
-        self._terms: list[list[float] | None] = []
+        self._terms: list[list[float] | None] = []  # stats="full" only
+        self._scores: list[F | None] = []  # stats="full" only
         self.failures = 0
         self.rti_fallbacks = 0
         self._warm_start.reset()
@@ -161,17 +176,23 @@ class NMPCPolicy(Policy):
         w = base.world
         form = self.problem.formulation
         sl = form.slices
-        self._p = np.zeros(form.n_p)
-        self._p[sl["gains"]] = w.gains.T.ravel()  # column-major (6, m) reshape
-        self._p[sl["h"]] = w.h_weights
+        self._p = p = np.zeros(form.n_p)
+        p[sl["gains"]] = w.gains.T.ravel()  # column-major (6, m) reshape
+        p[sl["h"]] = w.h_weights
         self._h = w.h_weights.copy()
         self._monitor: DeadlockMonitor = monitor_for(self.deadlock, env)
         self._poi_w = np.ones(w.m)  # the deadlock escape's POI weights (agents.deadlock)
-        self._p[sl["poi"]] = w.poi_xy.ravel()
+        p[sl["poi"]] = w.poi_xy.ravel()
+        # POIs that come and go (events) change the POI centres and the mask each period;
+        # without them both are fixed for the episode and are set here once
+        self._events = getattr(w, "schedule", None) is not None
         # views of the parameter buffer, filled in place by parameters()
         n_stage = 2 * st.n_f + 1
-        self._p_others = self._p[sl["others"]].reshape(n_stage, st.n_others, 2)
-        self._p_prev = self._p[sl["prev"]].reshape(st.n_f, st.d)
+        self._p_others = p[sl["others"]].reshape(n_stage, st.n_others, 2)
+        self._p_prev = p[sl["prev"]].reshape(st.n_f, st.d)
+        self._v = {k: p[sl[k]] for k in ("p0", "v0", "a0", "theta0", "xi0", "h", "poi")}
+        self._d, self._n_free, self._horizon = st.d, st.n_free, st.horizon
+        self._rti_fn = st.solver == "rti" and self.problem.functions is not None
         self._acc_row = bezier.basis_d2(np.array([st.control_dt / st.horizon]))[0] / (
             st.horizon**2)  # pddot of the previous curve at control_dt, (20)
         self._fixed_w = np.asarray(bezier.continuity_points(
@@ -209,29 +230,30 @@ class NMPCPolicy(Policy):
         The vector is the policy's own buffer, overwritten by the next call.
         """
         pr = self._problem()
-        st = pr.structure
-        sl = pr.formulation.slices
-        p = self._p
-        d = st.d
+        v = self._v
+        d = self._d
         prev = np.asarray(info["control_points"], float)[:, :d]  # own last issued curve
-        p[sl["p0"]] = info["position"][:d]
-        p[sl["v0"]] = info["velocity"][:d]
-        np.dot(self._acc_row, prev, out=p[sl["a0"]])  # (20)
-        p[sl["theta0"]] = info.get("theta", 0.0)
-        p[sl["xi0"]] = info["xi"]
-        np.multiply(self._h, self._poi_w, out=p[sl["h"]])  # H as the deadlock escape sees it
-        p[sl["poi"]] = np.ravel(info["poi_xy"])
-        active = info.get("poi_active")  # an absent POI's heat term weighs 0 (events)
-        if active is not None:
-            np.multiply(p[sl["h"]], active, out=p[sl["h"]])
-        if st.n_others:  # the others' curves, scenario order (either info view)
-            others = others_array(info, "control_points")[:, :, :2]
+        v["p0"][:] = info["position"][:d]
+        v["v0"][:] = info["velocity"][:d]
+        np.dot(self._acc_row, prev, out=v["a0"])  # (20)
+        v["theta0"][:] = info.get("theta", 0.0)
+        v["xi0"][:] = info["xi"]
+        h = v["h"]
+        np.multiply(self._h, self._poi_w, out=h)  # H as the deadlock escape sees it
+        if self._events:  # the POIs of this period; an absent POI's heat term weighs 0
+            v["poi"][:] = np.ravel(info["poi_xy"])
+            active = info.get("poi_active")
+            if active is not None:
+                np.multiply(h, active, out=h)
+        p_others = self._p_others
+        if p_others.shape[1]:  # the others' curves, scenario order (either info view)
+            others = others_array(info, "control_points")
             basis = pr.formulation.others_basis
-            for r in range(len(self._others)):
-                np.matmul(basis, others[r], out=self._p_others[:, r, :])
-        if st.k_r > 0:
+            for r in range(p_others.shape[1]):
+                np.matmul(basis, others[r, :, :2], out=p_others[:, r, :])
+        if pr.structure.k_r > 0:
             np.matmul(pr.formulation.previous_basis, prev, out=self._p_prev)  # (17)
-        return p, prev
+        return self._p, prev
 
     def initial_guess(self, prev: F, p: F) -> F:
         """The solver's starting point (see :mod:`agents.nmpc.warm_start`)."""
@@ -248,7 +270,7 @@ class NMPCPolicy(Policy):
         ``stats().extra["rti_fallbacks"]``).
         """
         pr = self._problem()
-        if pr.structure.solver == "rti" and pr.functions is not None:
+        if self._rti_fn:
             res, stats = self._rti(pr, x0, p)
             if stats["success"]:
                 return res, stats
@@ -280,7 +302,7 @@ class NMPCPolicy(Policy):
             call.args[3][:] = self._rti_iterations
             call()
             x, lam_x, lam_g, info = call.res
-        ok = int(info[0]) in QP_OK and bool(np.all(np.isfinite(x)))
+        ok = int(info[0]) in QP_OK and bool(np.isfinite(x).all())
         status = "rti" if ok else f"rti_qp_failed: {int(info[0])}"
         return ({"x": x, "lam_x": lam_x, "lam_g": lam_g},
                 {"success": ok, "return_status": status, "iter_count": int(info[1])})
@@ -305,17 +327,19 @@ class NMPCPolicy(Policy):
         st = pr.structure
         t0 = time.perf_counter()
         c0 = time.thread_time()
-        active = info.get("poi_active")  # POI events: an absent POI is no detour target
-        rank = None if active is None or np.all(active) else np.where(
-            active, self._h * np.asarray(info["xi"], float) ** 2, -np.inf)
+        rank = None
+        poi_xy = None  # fixed without POI events: the monitor has them from reset
+        if self._events:
+            poi_xy = info["poi_xy"]
+            active = info.get("poi_active")  # an absent POI is no detour target
+            if active is not None and not np.all(active):
+                rank = np.where(active, self._h * np.asarray(info["xi"], float) ** 2, -np.inf)
         self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
-                                           info["xi"], self._h, priority=rank,
-                                           poi_xy=info["poi_xy"],
-                                           intent=planned_speed(info, st.horizon))
+                                           info["xi"], self._h, priority=rank, poi_xy=poi_xy,
+                                           intent=planned_speed(info, self._horizon))
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0
-        terms: list[float] | None = None
         out = np.zeros((4, 3))
         try:
             res, stats = self.call_solver(x0, p)
@@ -323,33 +347,38 @@ class NMPCPolicy(Policy):
             status = str(stats.get("return_status", "unknown"))
             iters = int(stats.get("iter_count", 0) or 0)
             ok = (bool(stats.get("success", False)) or status in ACCEPTED_STATUSES) and bool(
-                np.all(np.isfinite(x)))
+                np.isfinite(x).all())
             if ok:
                 self._lam_x[:] = res["lam_x"]
                 self._lam_g[:] = res["lam_g"]
-                terms = self._cost_terms(pr, x, p)
+                if self._full:
+                    self._terms.append(self._cost_terms(pr, x, p))
         except Exception as err:  # noqa: BLE001  (never crash a rollout)
-            ok, status, terms = False, f"exception: {err}", None
+            ok, status = False, f"exception: {err}"
+        d = self._d
         if ok:
-            d = st.d
-            sl = pr.formulation.slices
             state = self._state
-            state[0], state[1] = p[sl["p0"]], p[sl["v0"]]
-            state[2] = p[sl["a0"]] if st.acc_continuity else 0.0
+            state[0] = self._v["p0"]
+            state[1] = self._v["v0"]
+            if st.acc_continuity:
+                state[2] = self._v["a0"]
             nfix = self._fixed_w.shape[0]
-            np.matmul(self._fixed_w[:, :], state, out=out[:nfix, :d])
-            out[nfix:, :d] = x[: st.n_free].reshape(-1, d)
+            np.matmul(self._fixed_w, state, out=out[:nfix, :d])
+            out[nfix:, :d] = x[: self._n_free].reshape(-1, d)
         else:
             self.failures += 1
             self._lam_x[:] = 0.0
             self._lam_g[:] = 0.0
-            out[:, :st.d] = self._warm_start.shift(st, prev)  # failure fallback
+            out[:, :d] = self._warm_start.shift(st, prev)  # failure fallback
+        if self._full:
+            if not ok:
+                self._terms.append(None)
+            self._scores.append(self._warm_start.scores)
         self._times.append(time.perf_counter() - t0)
         self._cpu.append(time.thread_time() - c0)
         self._iters.append(iters)
         self._status.append(status)
         self._success.append(ok)
-        self._terms.append(terms)
         return out.ravel()
 
     def _problem(self) -> Problem:
@@ -360,26 +389,31 @@ class NMPCPolicy(Policy):
     # ------------------------------------------------------------------ stats
     def stats(self) -> SolverStats:
         """Per-solve wall and CPU (thread) time [s], iterations, status; in ``extra`` the
-        solver, whether it was compiled, per-solve success, cost terms and time quantiles."""
-        times = np.asarray(self._times)
+        solver, whether it was compiled, per-solve success, time quantiles and, with
+        ``stats="full"``, the cost terms of each solve (None for a failed one) and the warm
+        start's candidate scores (None where it did not score them). JSON-ready lists."""
+        times = np.array(self._times, float)
         extra: dict[str, Any] = {
             "solver": self.problem.structure.solver if self.problem else None,
             "jit": bool(self.problem.jit_used) if self.problem else False,
             "compiled": bool(self.problem.compiled) if self.problem else False,
             "derivatives": self.problem.structure.derivatives if self.problem else None,
+            "stats_level": self.stats_level,
             "rti_fallbacks": int(self.rti_fallbacks),
             "deadlock": self._monitor.stats.as_dict() if self.problem else None,
             "deadlock_detections": self._monitor.stats.detections if self.problem else 0,
-            "success": [bool(s) for s in self._success],
-            "cost_terms": {name: [None if t is None else float(t[i]) for t in self._terms]
-                           for i, name in enumerate(COST_TERMS)},
+            "success": list(self._success),
         }
+        if self._full:
+            extra["cost_terms"] = {name: [None if t is None else float(t[i]) for t in self._terms]
+                                   for i, name in enumerate(COST_TERMS)}
+            extra["candidate_scores"] = [None if s is None else [float(v) for v in s]
+                                         for s in self._scores]
         if times.size:
             extra["solve_time_median"] = float(np.median(times))
             extra["solve_time_p95"] = float(np.percentile(times, 95))
             extra["solve_time_max"] = float(times.max())
         return SolverStats(
             steps=len(self._times), solves=len(self._times), failures=int(self.failures),
-            solve_time=[float(t) for t in self._times],
-            solve_cpu_time=[float(t) for t in self._cpu],
-            iterations=[int(i) for i in self._iters], status=list(self._status), extra=extra)
+            solve_time=list(self._times), solve_cpu_time=list(self._cpu),
+            iterations=list(self._iters), status=list(self._status), extra=extra)

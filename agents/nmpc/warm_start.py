@@ -38,7 +38,10 @@ def candidate_scorer(form: Formulation) -> ca.Function:
 
 def _free(st: ProblemStructure, cp: F) -> F:
     """The decision vector of control points ``cp`` (4, d), slack 0."""
-    return np.r_[np.concatenate([cp[r] for r in st.free_rows]), 0.0]
+    rows = st.free_rows
+    out = np.zeros(len(rows) * cp.shape[1] + 1)
+    out[:-1] = cp[rows[0]] if len(rows) == 1 else cp[list(rows)].ravel()
+    return out
 
 
 def candidates(st: ProblemStructure, form: Formulation, shifted: F, p: F) -> list[F]:
@@ -56,7 +59,8 @@ def candidates(st: ProblemStructure, form: Formulation, shifted: F, p: F) -> lis
     cp = control_points(st, sl, x_shift, p)  # c0, c1 (and c2 under (20)) are fixed
     c1, c2 = cp[1], cp[2]
     reach = st.horizon * st.planar_speed / 3.0  # |c3 - c2| giving the end speed v_max
-    out = [x_shift, np.r_[c2, 0.0] if st.acc_continuity else np.r_[c1, c1, 0.0]]  # a stop
+    out = [x_shift, np.append(c2, 0.0) if st.acc_continuity else np.concatenate(
+        [c1, c1, [0.0]])]  # a stop
     xi = p[sl["xi0"]]
     poi = p[sl["poi"]].reshape(st.m, 2)
     for i in np.argsort(-(p[sl["h"]] * xi**2))[: N_CANDIDATES - 2]:
@@ -66,19 +70,20 @@ def candidates(st: ProblemStructure, form: Formulation, shifted: F, p: F) -> lis
             target[2] = st.z_d
         if st.acc_continuity:
             u = target - c2
-            out.append(np.r_[c2 + reach * u / max(np.linalg.norm(u), 1e-9), 0.0])
+            out.append(np.append(c2 + reach * u / max(np.linalg.norm(u), 1e-9), 0.0))
         else:
             u = target - c1
             u = u / max(np.linalg.norm(u), 1e-9)
-            out.append(np.r_[c1 + reach * u, c1 + 2 * reach * u, 0.0])
+            out.append(np.concatenate([c1 + reach * u, c1 + 2 * reach * u, [0.0]]))
     while len(out) < N_CANDIDATES:  # fewer POIs than candidate slots
         out.append(out[0])
     return out
 
 
 def best_candidate(form: Formulation, scorer: ca.Function | BufferedCall, cands: list[F],
-                   p: F) -> F:
-    """The candidate of least cost plus slack penalty, its slack set to its violation.
+                   p: F) -> tuple[F, F]:
+    """The candidate of least cost plus slack penalty, its slack set to its violation, and
+    every candidate's score.
 
     ``scorer`` is :func:`candidate_scorer`'s function, or a :class:`BufferedCall` of it
     (evaluated on its bound arrays, without conversions).
@@ -99,7 +104,7 @@ def best_candidate(form: Formulation, scorer: ca.Function | BufferedCall, cands:
     k = int(np.argmin(score))
     x0 = xs[:, k].copy()
     x0[-1] = viol[k]
-    return x0
+    return x0, score
 
 
 class WarmStart:
@@ -107,12 +112,14 @@ class WarmStart:
 
     def __init__(self) -> None:
         self.calls = 0
+        self.scores: F | None = None  # the candidates' scores of the last call, if scored
         self._shift: F | None = None
         self._horizon: tuple[float, float] | None = None
 
     def reset(self) -> None:
         """Start a new episode: the next call scores the candidates."""
         self.calls = 0
+        self.scores = None
 
     def shift(self, st: ProblemStructure, prev: F) -> F:
         """``bezier.resample(prev, control_dt, T_f)``, a linear map computed once."""
@@ -139,5 +146,8 @@ class WarmStart:
         self.calls += 1
         shifted = self.shift(st, prev)
         if (self.calls - 1) % MULTISTART_PERIOD and last_ok:
-            return np.clip(_free(st, shifted), form.lbx, form.ubx)
-        return best_candidate(form, scorer, candidates(st, form, shifted, p), p)
+            self.scores = None
+            x0 = _free(st, shifted)
+            return np.minimum(np.maximum(x0, form.lbx, out=x0), form.ubx, out=x0)  # clip
+        x0, self.scores = best_candidate(form, scorer, candidates(st, form, shifted, p), p)
+        return x0

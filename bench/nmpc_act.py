@@ -1,0 +1,132 @@
+"""What ``NMPCPolicy.act`` spends above its solver call, per agent and control period.
+
+A closed loop of a packaged scenario (``three_uav_kd1`` and ``single_uav`` by default) runs
+in process with the default NMPC (``rti``, lean statistics unless ``--stats full``). Every
+``act`` is timed by the CPU time of its thread (``thread_time``, not disturbed by other
+jobs' load), and so is each compiled call inside it: the real-time iteration (the
+solve) and, every fourth period, the warm start's candidate scorer (one vectorised
+evaluation of the NLP's cost and constraints). Reported per agent and period: the
+act's CPU time, the solve's, the scorer's (averaged over all periods), and the rest (the
+Python work of the act: parameters, the warm start's choice, the stall detector, the
+control points), with the rest as a fraction of the solve -- with and without the scorer
+counted as part of the solver's work.
+
+Run from the repository root::
+
+    .venv/bin/python bench/nmpc_act.py                      # about 30 s of CPU
+    .venv/bin/python bench/nmpc_act.py --stats full --duration 30
+
+Prints a markdown table and writes ``runs/bench/nmpc_act.json`` (``--out`` elsewhere;
+``bench/results/nmpc_act.json`` is the reference).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import heatmon_env
+from agents.base import make_policy
+from agents.nmpc.calls import BufferedCall
+
+RESULTS = Path("runs") / "bench" / "nmpc_act.json"
+
+
+class _Timed(BufferedCall):
+    """A :class:`BufferedCall` whose calls add their thread CPU time to ``total``."""
+
+    def __init__(self, call: BufferedCall) -> None:  # noqa: super-init not called: a proxy
+        self.call = call
+        self.function, self.args, self.res = call.function, call.args, call.res
+        self.names_in, self.names_out = call.names_in, call.names_out
+        self._buf = call._buf
+        self.total = 0.0
+        self.count = 0
+
+    def __call__(self) -> None:
+        c = time.thread_time()
+        self.call()
+        self.total += time.thread_time() - c
+        self.count += 1
+
+
+def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> dict:
+    """CPU time of the acts of one closed loop, split as described in the module doc."""
+    env = heatmon_env.parallel_env(config, duration=duration)
+    team = make_policy("nmpc", env.possible_agents, **({} if stats == "default" else
+                                                       {"stats": stats}))
+    obs, infos = env.reset(seed=0)
+    team.reset(env, seed=0)
+    pols = list(team.policies.values())
+    for _ in range(warmup):  # every buffered call made, caches warm
+        obs, _r, _te, _tr, infos = env.step(team.act(obs, infos))
+    timed: list[_Timed] = []
+    for pol in pols:
+        for key, call in list(pol._calls.items()):
+            if key[1] in ("rti", "scorer", "solver", "terms"):
+                pol._calls[key] = t = _Timed(call)
+                timed.append(t)
+    acts = 0.0
+    periods = 0
+    while env.agents:
+        c = time.thread_time()
+        actions = team.act(obs, infos)
+        acts += time.thread_time() - c
+        periods += 1
+        obs, _r, _te, _tr, infos = env.step(actions)
+    n = len(pols)
+    per = 1e6 / (periods * n)  # s -> us per agent and period
+    by = {"solve": 0.0, "scorer": 0.0, "terms": 0.0}
+    for t in timed:
+        name = t.call.function.name()
+        by["scorer" if name == "nmpc_fg_map" else "terms" if "terms" in name else "solve"] += (
+            t.total * per)
+    solve, scorer, terms = by["solve"], by["scorer"], by["terms"]
+    act = acts * per
+    rest = act - solve - scorer - terms
+    return {"config": config, "agents": n, "periods": periods, "stats": stats,
+            "act_us": act, "solve_us": solve, "scorer_us": scorer, "terms_us": terms,
+            "rest_us": rest,
+            "rest_over_solve": rest / solve, "rest_over_solve_and_scorer": rest / (solve + scorer),
+            "failures": sum(p.stats().failures for p in pols)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--configs", default="three_uav_kd1,single_uav")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per loop")
+    ap.add_argument("--stats", default="default", choices=["lean", "full", "default"],
+                    help="the policy's statistics level (default: the policy's own default)")
+    ap.add_argument("--out", default=str(RESULTS))
+    args = ap.parse_args(argv)
+    rows = [closed_loop(c, args.duration, args.stats) for c in args.configs.split(",")]
+    print("| config | agents | stats | act µs | solve µs | scorer µs | cost terms µs | rest µs |"
+          " rest / solve | rest / (solve + scorer) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['config']} | {r['agents']} | {r['stats']} | {r['act_us']:.0f} |"
+              f" {r['solve_us']:.0f} | {r['scorer_us']:.0f} | {r['terms_us']:.0f} |"
+              f" {r['rest_us']:.0f} |"
+              f" {100 * r['rest_over_solve']:.0f} % | {100 * r['rest_over_solve_and_scorer']:.0f} % |")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"rows": rows, "cpu_info": _cpu()}, indent=2))
+    return 0
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
