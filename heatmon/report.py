@@ -12,12 +12,10 @@ import numpy as np
 from heatmon_env.atomic import write_text
 from heatmon_env.metrics import CoverageMetrics
 
-from .plots import animate as make_gif
-from .plots import plot_rollout
 from .stalls import visit_counts
 from .trajectory import Trajectory, jsonable, trajectory_metrics
 
-__all__ = ["metrics_report", "write_run"]
+__all__ = ["draw_figures", "metrics_report", "write_run"]
 
 
 def _summary(values: Any) -> Any:
@@ -78,22 +76,43 @@ def metrics_report(traj: Trajectory,
     })
 
 
-def write_run(traj: Trajectory, out: Path, animate: bool = False) -> dict[str, Any]:
-    """Write ``trajectory.npz``, ``metrics.json`` and the figures of one run into ``out``."""
+def write_run(traj: Trajectory, out: Path, animate: bool = False, figures: bool = True,
+              save: bool = True) -> dict[str, Any]:
+    """Write ``trajectory.npz``, ``metrics.json`` and the figures of one run into ``out``.
+
+    ``figures=False`` writes the numbers only (``heatmon plot`` draws the figures later from
+    ``trajectory.npz``, the same pixels); ``save=False`` when ``trajectory.npz`` already holds
+    this run (:func:`heatmon.rollout.simulate` wrote it as its last checkpoint).
+    """
     out.mkdir(parents=True, exist_ok=True)
-    traj.save(out / "trajectory.npz")
+    if save:
+        traj.save(out / "trajectory.npz")
     m = trajectory_metrics(traj)
     report = metrics_report(traj, m)
     # the numbers first: an interrupt while the figures are drawn loses only figures
     _write_json(out / "metrics.json", report)
-    if traj.n_samples > 1:
-        report["figures"] = [p.name for p in plot_rollout(traj, m, out)]
-        if animate:
-            gif = make_gif(traj, out / "animation.gif")
-            if gif is not None:
-                report["figures"].append(gif.name)
+    if figures and traj.n_samples > 1:
+        report["figures"] = draw_figures(traj, out, m, animate=animate)
         _write_json(out / "metrics.json", report)
     return report
+
+
+def draw_figures(traj: Trajectory, out: Path, metrics: CoverageMetrics | None = None,
+                 animate: bool = False) -> list[str]:
+    """Draw the run's figures into ``out`` (matplotlib is imported here, only when drawn);
+    the names of the files written."""
+    from .plots import animate as make_gif
+    from .plots import plot_rollout
+
+    if traj.n_samples <= 1:
+        return []
+    m = trajectory_metrics(traj) if metrics is None else metrics
+    names = [p.name for p in plot_rollout(traj, m, out)]
+    if animate:
+        gif = make_gif(traj, out / "animation.gif")
+        if gif is not None:
+            names.append(gif.name)
+    return names
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:

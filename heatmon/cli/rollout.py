@@ -1,9 +1,13 @@
-"""``heatmon rollout`` (one policy) and ``heatmon compare`` (several, same scenario and seed)."""
+"""``heatmon rollout`` (one policy), ``heatmon compare`` (several, same scenario and seed) and
+``heatmon plot`` (the figures of a finished run or comparison, drawn from its files)."""
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
 import logging
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,8 +16,7 @@ from agents.base import TeamPolicy, make_policy
 from heatmon_env.scenario import Scenario, load_scenario
 
 from ..compare import write_comparison
-from ..plots import plot_compare
-from ..report import write_run
+from ..report import draw_figures, write_run
 from ..rollout import simulate
 from ..trajectory import Trajectory
 from .common import (
@@ -26,7 +29,7 @@ from .common import (
     run_dir_name,
 )
 
-__all__ = ["register", "run_compare", "run_rollout"]
+__all__ = ["register", "run_compare", "run_plot", "run_rollout"]
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +73,8 @@ def run_rollout(args: argparse.Namespace) -> int:
         traj = simulate(sc, team, duration=args.duration, seed=args.seed,
                         progress=progress_wanted(args), checkpoint=out / "trajectory.npz",
                         checkpoint_every=args.checkpoint_every, stop=stop)
-        rep = write_run(traj, out, animate=args.animate)
+        # simulate() wrote trajectory.npz as its last checkpoint: the complete run
+        rep = write_run(traj, out, animate=args.animate, figures=args.figures, save=False)
     _warn_violations(traj, traj.policy)
     print(f"{traj.policy} on {traj.scenario}: T_f = {rep['T_f']:.2f} s, T_n = {rep['T_n']:.3f},"
           f" T_o = {rep['T_o']:.3f}, V = {rep['V']:.3f} m/s ({traj.n_steps} steps,"
@@ -114,7 +118,7 @@ def run_compare(args: argparse.Namespace) -> int:
             traj = simulate(sc, teams[spec], duration=args.duration, seed=args.seed,
                             progress=progress_wanted(args), checkpoint=sub / "trajectory.npz",
                             checkpoint_every=args.checkpoint_every, stop=stop)
-            rep = write_run(traj, sub, animate=args.animate)
+            rep = write_run(traj, sub, animate=args.animate, figures=args.figures, save=False)
             _warn_violations(traj, spec)
             reports[run_dir_name(spec)] = rep
             trajs.append(traj)
@@ -124,10 +128,58 @@ def run_compare(args: argparse.Namespace) -> int:
             if code:  # the policies after an interrupted one are not run
                 break
         md, _ = write_comparison(reports, out, str(args.config), args.seed)
-        if all(t.n_samples > 1 for t in trajs):
+        if args.figures and all(t.n_samples > 1 for t in trajs):
+            from ..plots import plot_compare  # matplotlib only when figures are drawn
+
             plot_compare(trajs, out)
     print(f"comparison written to {md}")
     return code
+
+
+def _set_figures(path: Path, names: list[str]) -> None:
+    """Record the figures drawn in the run's ``metrics.json`` (when it has one)."""
+    from heatmon_env.atomic import write_text
+
+    mpath = path / "metrics.json"
+    if mpath.is_file():
+        rep = json.loads(mpath.read_text())
+        rep["figures"] = names
+        write_text(mpath, json.dumps(rep, indent=2))
+
+
+def _plot_run(path: Path, animate: bool) -> tuple[Trajectory, list[str]]:
+    traj = Trajectory.load(path / "trajectory.npz")
+    names = draw_figures(traj, path, animate=animate)
+    _set_figures(path, names)
+    return traj, names
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    """``heatmon plot RUN_DIR``: the figures of a run (or of a comparison) from its files."""
+    path = Path(args.run_dir)
+    if (path / "trajectory.npz").is_file():
+        traj, names = _plot_run(path, args.animate)
+        if not names:
+            raise UsageError(f"RUN_DIR: {path} holds a run of {traj.n_samples} sample; nothing"
+                             " to draw")
+        print(f"{len(names)} figures of {traj.policy} on {traj.scenario} -> {path}")
+        return 0
+    table = path / "comparison.csv"
+    if not table.is_file():
+        raise UsageError(f"RUN_DIR: {path} holds neither trajectory.npz (a run) nor"
+                         " comparison.csv (a comparison)")
+    with table.open(newline="") as fh:
+        runs = [row["policy"] for row in csv.DictReader(fh)]  # the comparison's order
+    missing = [r for r in runs if not (path / r / "trajectory.npz").is_file()]
+    if missing:
+        raise UsageError(f"RUN_DIR: {path}: no trajectory.npz for {', '.join(missing)}")
+    trajs = [_plot_run(path / r, args.animate)[0] for r in runs]
+    if all(t.n_samples > 1 for t in trajs):
+        from ..plots import plot_compare
+
+        plot_compare(trajs, path)
+    print(f"figures of {len(trajs)} runs and their comparison -> {path}")
+    return 0
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -141,6 +193,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-every", type=int, default=200, metavar="STEPS",
                    help="write the partial trajectory every STEPS steps (default 200)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
+                   help="draw the figures (default); --no-figures writes the numbers only,"
+                   " `heatmon plot DIR` draws them later")
 
 
 def register(subparsers: Any) -> None:
@@ -164,3 +219,11 @@ def register(subparsers: Any) -> None:
     c.add_argument("--policy-arg", action="append", metavar="POLICY.KEY=VALUE",
                    help="policy constructor argument (ptf.k=50); repeatable")
     c.set_defaults(func=run_compare)
+    g = subparsers.add_parser(
+        "plot", help="draw the figures of a finished run or comparison from its files",
+        description="Draw the figures of RUN_DIR from its trajectory.npz (a run of `heatmon"
+        " rollout`), or of every run of a comparison and their overlays (a folder of `heatmon"
+        " compare`): the same figures `rollout` and `compare` draw.")
+    g.add_argument("run_dir", metavar="RUN_DIR", help="output folder of rollout or compare")
+    g.add_argument("--animate", action="store_true", help="also write animation.gif")
+    g.set_defaults(func=run_plot)
