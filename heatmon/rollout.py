@@ -142,9 +142,11 @@ def simulate(
         Show a tqdm progress bar.
     checkpoint : path, optional
         Write the partial trajectory there every ``checkpoint_every`` steps, on Ctrl-C and
-        at the end, so a killed run loses little. Each write replaces the file (never
-        half a file); the ones made during the run are marked ``interrupted``, so only
-        the last write of a complete run says ``interrupted=False``.
+        at the end, so a killed run loses at most ``checkpoint_every`` steps. Each write
+        replaces the file (never half a file); the ones made during the run are
+        uncompressed (a copy of the log's memory and the policies' per-solve statistics as
+        arrays, no zlib, no JSON of per-solve values) and marked ``interrupted``, so only
+        the last write of a complete run, compressed, says ``interrupted=False``.
     checkpoint_every : int
         Steps between checkpoints (>= 1).
     policy_kwargs : dict, optional
@@ -178,34 +180,35 @@ def simulate(
     log = _Log(sc.n_steps + 1, w.n, w.m)
     log.record(env, w.team.p.copy(), 0.0, 0.0, next(iter(infos.values()))["safety"])
     layout = w.barrier_layout()
+    config_json = sc.model_dump(mode="json")  # once: the scenario does not change
     interrupted = False
     error: str | None = None
 
     def build(partial: bool = False) -> Trajectory:
         # ``partial``: a checkpoint taken mid-run says interrupted, so a file left by a
-        # killed process is never taken for a complete run
+        # killed process is never taken for a complete run; it is written at once, so it
+        # holds views of the log (no copy) and is written uncompressed
         k = log.count
-        cut = {kind: buf[:k].copy() for kind, buf in log.cbf_min.items()}
+        cut = (lambda a: a[:k]) if partial else (lambda a: a[:k].copy())
+        cbf = {kind: cut(buf) for kind, buf in log.cbf_min.items()}
         stats = team.stats()
         return Trajectory(
-            t=log.t[:k].copy(), p=log.p[:k].copy(), v=log.v[:k].copy(),
-            p_ref=log.p_ref[:k].copy(), xi=log.xi[:k].copy(), cost=log.cost[:k].copy(),
-            reward=log.reward[:k].copy(), poi_xy=w.poi_xy.copy(),
-            control_points=log.control_points[:k].copy(),
-            interventions=log.interventions[:k].copy(), qp_failures=log.qp_failures[:k].copy(),
-            cbf_min=cut,
-            cbf_robot={kd: layout[kd]["robot"] for kd in cut if kd in layout},
-            cbf_other={kd: layout[kd]["other"] for kd in cut if kd in layout},
-            min_distance={kd: b[:k].copy() for kd, b in log.min_distance.items()},
-            violations={kd: b[:k].copy() for kd, b in log.violations.items()},
+            t=cut(log.t), p=cut(log.p), v=cut(log.v), p_ref=cut(log.p_ref), xi=cut(log.xi),
+            cost=cut(log.cost), reward=cut(log.reward), poi_xy=w.poi_xy.copy(),
+            control_points=cut(log.control_points), interventions=cut(log.interventions),
+            qp_failures=cut(log.qp_failures), cbf_min=cbf,
+            cbf_robot={kd: layout[kd]["robot"] for kd in cbf if kd in layout},
+            cbf_other={kd: layout[kd]["other"] for kd in cbf if kd in layout},
+            min_distance={kd: cut(b) for kd, b in log.min_distance.items()},
+            violations={kd: cut(b) for kd, b in log.violations.items()},
             safety_distance=float(sc.safety_distance),
             agents=list(env.possible_agents), scenario=sc.name, seed=seed, policy=str(spec),
             wall_time=time.perf_counter() - t0, policy_stats=stats,
             safety_totals=w.safety.stats.as_dict(), interrupted=interrupted or partial,
             error=error,
             coverage_radius=float(sc.coverage_radius), control_dt=float(sc.control_dt),
-            horizon=float(sc.horizon), scenario_config=sc.model_dump(mode="json"),
-            poi_track=log.poi_track[:k].copy(), poi_id=log.poi_id[:k].copy(),
+            horizon=float(sc.horizon), scenario_config=config_json,
+            poi_track=cut(log.poi_track), poi_id=cut(log.poi_id),
         )
 
     bar = tqdm(total=sc.n_steps, disable=not progress, desc=f"{spec} {sc.name}", unit="step")
@@ -223,7 +226,7 @@ def simulate(
             _check_finite(w, info["cost"], reward)
             bar.update(1)
             if checkpoint is not None and w.steps % checkpoint_every == 0 and env.agents:
-                build(partial=True).save(checkpoint)
+                build(partial=True).save(checkpoint, compress=False)
     except KeyboardInterrupt:
         interrupted = True
     except Exception as err:  # keep what was simulated, then let the error surface

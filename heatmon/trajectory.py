@@ -2,7 +2,11 @@
 
 A trajectory is sampled every control period; :meth:`Trajectory.save` writes every array
 plus the run's metadata (as JSON inside the archive) atomically, :meth:`Trajectory.load`
-reads it back with ``allow_pickle=False`` (loading a trajectory never runs code).
+reads it back with ``allow_pickle=False`` (loading a trajectory never runs code). The
+policies' per-solve statistics (solve times, iterations, status, ...) are stored as arrays
+of the archive, not as JSON: converting thousands of numbers to JSON at every checkpoint
+cost more than the rest of the file. A checkpoint is written uncompressed
+(``compress=False``), the complete run compressed.
 """
 
 from __future__ import annotations
@@ -23,6 +27,10 @@ from heatmon_env.metrics import CoverageMetrics, compute_metrics
 from heatmon_env.metrics_events import compute_lifetime_metrics
 
 __all__ = ["Trajectory", "jsonable", "trajectory_metrics"]
+
+#: A per-solve list of the policy statistics stored as an array of the archive: in the JSON
+#: metadata ``{ARRAY_REF: name}`` (``"none": true`` when NaN stands for a None).
+ARRAY_REF = "__array__"
 
 F = NDArray[np.float64]
 
@@ -53,6 +61,45 @@ def jsonable(x: Any) -> Any:
     if x is None or isinstance(x, (int, str)):
         return x
     return str(x)
+
+
+def _lift(value: Any, key: str, data: dict[str, Any]) -> Any:
+    """``value`` with its 1-D lists of numbers, booleans or strings moved to ``data[key...]``.
+
+    A list of floats holding None (a failed solve's cost terms) is stored with NaN there and
+    comes back with None; nested lists and mixed lists stay in the JSON.
+    """
+    if isinstance(value, dict):
+        return {k: _lift(v, f"{key}.{k}", data) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)) and len(value):
+        try:
+            arr = np.asarray(value)
+        except ValueError:  # lists of unequal lengths
+            return value
+        none = False
+        if arr.dtype == object and arr.ndim == 1:  # None among floats
+            if not all(v is None or isinstance(v, (float, int, np.floating, np.integer))
+                       and not isinstance(v, bool) for v in value):
+                return value
+            arr = np.array([np.nan if v is None else v for v in value], float)
+            none = True
+        if arr.ndim == 1 and arr.dtype.kind in "biufU":
+            data[key] = arr
+            return {ARRAY_REF: key, "none": True} if none else {ARRAY_REF: key}
+    return value
+
+
+def _drop(value: Any, z: Any) -> Any:
+    """The inverse of :func:`_lift` on the loaded archive ``z``."""
+    if isinstance(value, dict):
+        if ARRAY_REF in value:
+            arr = z[value[ARRAY_REF]]
+            out = arr.tolist()
+            if value.get("none"):
+                out = [None if v != v else v for v in out]  # NaN -> None
+            return out
+        return {k: _drop(v, z) for k, v in value.items()}
+    return value
 
 
 @dataclass
@@ -148,8 +195,12 @@ class Trajectory:
         return int(sum(int(np.sum(v)) for v in self.violations.values()))
 
     # ------------------------------------------------------------------ io
-    def save(self, path: str | Path) -> Path:
-        """Write the trajectory to ``path`` (``.npz``; metadata as JSON inside)."""
+    def save(self, path: str | Path, compress: bool = True) -> Path:
+        """Write the trajectory to ``path`` (``.npz``; metadata as JSON inside).
+
+        ``compress=False`` writes the arrays as they are (a checkpoint during a run: a copy
+        of the memory, no zlib); :meth:`load` reads either.
+        """
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         data: dict[str, Any] = {k: np.asarray(getattr(self, k)) for k in _ARRAYS}
@@ -164,10 +215,11 @@ class Trajectory:
                 data[f"{prefix}__{kind}"] = np.asarray(arr)
         meta = {f.name: getattr(self, f.name) for f in fields(self)
                 if f.name not in _ARRAYS + _EVENT_ARRAYS and f.name not in _NOT_META}
-        meta["policy_stats"] = {a: st.as_dict() for a, st in self.policy_stats.items()}
+        meta["policy_stats"] = {a: _lift(st.as_dict(), f"stats__{i}", data)
+                                for i, (a, st) in enumerate(self.policy_stats.items())}
         data["meta_json"] = np.array(json.dumps(jsonable(meta)))
         with replacing(path) as tmp:  # a killed run never leaves a half-written file
-            np.savez_compressed(tmp, **data)
+            (np.savez_compressed if compress else np.savez)(tmp, **data)
         return path
 
     @classmethod
@@ -188,6 +240,7 @@ class Trajectory:
                 if sep and prefix in per_kind:
                     per_kind[prefix][kind] = z[key]
             meta = json.loads(str(z["meta_json"]))
+            meta["policy_stats"] = _drop(meta.get("policy_stats") or {}, z)
         names = {f.name for f in fields(cls)}
         meta = {k: v for k, v in meta.items() if k in names}
         meta["policy_stats"] = {a: SolverStats.from_dict(st)
