@@ -67,7 +67,7 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
     timed: list[_Timed] = []
     for pol in pols:
         for key, call in list(pol._calls.items()):
-            if key[1] in ("rti", "scorer", "solver", "terms"):
+            if call is not None and key[1] in ("rti", "scorer", "solver", "terms"):
                 pol._calls[key] = t = _Timed(call)
                 timed.append(t)
     acts = 0.0

@@ -205,15 +205,16 @@ class NMPCPolicy(Policy):
         self._reset_stats()
 
     # ------------------------------------------------------------------ buffers
-    def _call(self, problem: Problem, name: str) -> BufferedCall:
+    def _call(self, problem: Problem, name: str) -> BufferedCall | None:
         """The buffered evaluation of one of ``problem``'s functions (made on first use)."""
         key = (id(problem), name)
         call = self._calls.get(key)
-        if call is None:
+        if call is None and key not in self._calls:
             fn = {"solver": problem.solver, "terms": problem.terms, "scorer": problem.scorer,
                   "rti": problem.functions["rti"] if problem.functions else None}[name]
             if not isinstance(fn, ca.Function):
-                return None  # the interpreted real-time iteration is a Python callable
+                self._calls[key] = None  # the interpreted real-time iteration: a callable
+                return None
             with quiet_stdout():  # a solver's memory (qpOASES prints its banner) is made here
                 call = self._calls[key] = BufferedCall(fn)
             if name == "solver":
@@ -296,10 +297,11 @@ class NMPCPolicy(Policy):
             x, lam_x, lam_g, info = pr.functions["rti"](x0, p, self._lam_g,
                                                        int(self._rti_iterations[0]))
         else:
-            call.args[0][:] = x0
-            call.args[1][:] = p
-            call.args[2][:] = self._lam_g
-            call.args[3][:] = self._rti_iterations
+            args = call.args
+            args[0][:] = x0
+            args[1][:] = p
+            args[2][:] = self._lam_g
+            args[3][:] = self._rti_iterations
             call()
             x, lam_x, lam_g, info = call.res
         ok = int(info[0]) in QP_OK and bool(np.isfinite(x).all())

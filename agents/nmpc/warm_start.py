@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from heatmon_env import bezier
 
 from .calls import BufferedCall
-from .formulation import SLACK_L1, SLACK_L2, Formulation, control_points
+from .formulation import SLACK_L1, SLACK_L2, Formulation
 from .structure import ProblemStructure
 
 __all__ = ["MULTISTART_PERIOD", "N_CANDIDATES", "WarmStart", "candidate_scorer", "candidates"]
@@ -44,8 +44,9 @@ def _free(st: ProblemStructure, cp: F) -> F:
     return out
 
 
-def candidates(st: ProblemStructure, form: Formulation, shifted: F, p: F) -> list[F]:
-    """The :data:`N_CANDIDATES` initial guesses (unclipped decision vectors).
+def candidates(st: ProblemStructure, form: Formulation, shifted: F, p: F,
+               out: F | None = None) -> F:
+    """The :data:`N_CANDIDATES` initial guesses (unclipped decision vectors), one per row.
 
     Parameters
     ----------
@@ -53,56 +54,73 @@ def candidates(st: ProblemStructure, form: Formulation, shifted: F, p: F) -> lis
         The previous curve re-issued one control period later.
     p : ndarray
         The parameters of this solve.
+    out : ndarray, shape (N_CANDIDATES, n_x), optional
+        Written in place (the scorer's bound input) and returned.
     """
     sl = form.slices
-    x_shift = _free(st, shifted)
-    cp = control_points(st, sl, x_shift, p)  # c0, c1 (and c2 under (20)) are fixed
-    c1, c2 = cp[1], cp[2]
+    if out is None:
+        out = np.zeros((N_CANDIDATES, st.n_free + 1))
+    out[:, -1] = 0.0
+    out[0] = _free(st, shifted)
+    # c0, c1 (and c2 under (20)) are fixed: bezier.continuity_points (18)-(20)
+    c0 = p[sl["p0"]]
+    c1 = c0 + st.horizon / 3.0 * p[sl["v0"]]
     reach = st.horizon * st.planar_speed / 3.0  # |c3 - c2| giving the end speed v_max
-    out = [x_shift, np.append(c2, 0.0) if st.acc_continuity else np.concatenate(
-        [c1, c1, [0.0]])]  # a stop
+    d = st.d
+    if st.acc_continuity:
+        c2 = 2.0 * c1 - c0 + st.horizon**2 / 6.0 * p[sl["a0"]]
+        out[1, :d] = c2  # a stop
+    else:
+        out[1, :d] = c1
+        out[1, d:2 * d] = c1
     xi = p[sl["xi0"]]
     poi = p[sl["poi"]].reshape(st.m, 2)
+    k = 2
     for i in np.argsort(-(p[sl["h"]] * xi**2))[: N_CANDIDATES - 2]:
-        target = cp[0].copy()
+        target = c0.copy()
         target[:2] = poi[i]
-        if st.d == 3:
+        if d == 3:
             target[2] = st.z_d
         if st.acc_continuity:
             u = target - c2
-            out.append(np.append(c2 + reach * u / max(np.linalg.norm(u), 1e-9), 0.0))
+            out[k, :d] = c2 + reach * u / max(np.linalg.norm(u), 1e-9)
         else:
             u = target - c1
             u = u / max(np.linalg.norm(u), 1e-9)
-            out.append(np.concatenate([c1 + reach * u, c1 + 2 * reach * u, [0.0]]))
-    while len(out) < N_CANDIDATES:  # fewer POIs than candidate slots
-        out.append(out[0])
+            out[k, :d] = c1 + reach * u
+            out[k, d:2 * d] = c1 + 2 * reach * u
+        k += 1
+    out[k:] = out[0]  # fewer POIs than candidate slots
     return out
 
 
-def best_candidate(form: Formulation, scorer: ca.Function | BufferedCall, cands: list[F],
+def best_candidate(form: Formulation, scorer: ca.Function | BufferedCall, cands: F,
                    p: F) -> tuple[F, F]:
     """The candidate of least cost plus slack penalty, its slack set to its violation, and
     every candidate's score.
 
-    ``scorer`` is :func:`candidate_scorer`'s function, or a :class:`BufferedCall` of it
-    (evaluated on its bound arrays, without conversions).
+    ``cands`` holds one candidate per row. ``scorer`` is :func:`candidate_scorer`'s
+    function, or a :class:`BufferedCall` of it (evaluated on its bound arrays, without
+    conversions; ``cands`` may be its bound input).
     """
-    xs = np.clip(np.array(cands).T, form.lbx[:, None], form.ubx[:, None])  # (n_x, K)
     if isinstance(scorer, BufferedCall):
-        scorer.args[0][...] = xs.T
+        xs = scorer.args[0]  # (K, n_x)
+        if xs is not cands:
+            xs[...] = cands
+        np.minimum(np.maximum(xs, form.lbx, out=xs), form.ubx, out=xs)  # clip
         scorer.args[1][...] = p
         scorer()
-        f, g = scorer.res[0].ravel(), scorer.res[1].T  # (K,), (n_g, K)
+        f, g = scorer.res[0].ravel(), scorer.res[1]  # (K,), (K, n_g)
     else:
-        f, g = scorer(xs, p)
+        xs = np.clip(np.asarray(cands, float), form.lbx, form.ubx)
+        f, g = scorer(xs.T, p)
         f = np.asarray(f).ravel()
-        g = np.asarray(g)
-    viol = np.maximum(np.maximum(form.lbg[:, None] - g, g - form.ubg[:, None]), 0.0).max(axis=0)
+        g = np.asarray(g).T
+    viol = np.maximum(np.maximum(form.lbg - g, g - form.ubg), 0.0).max(axis=1)
     score = f + SLACK_L1 * viol + SLACK_L2 * viol**2
     score[~np.isfinite(score)] = np.inf
     k = int(np.argmin(score))
-    x0 = xs[:, k].copy()
+    x0 = xs[k].copy()
     x0[-1] = viol[k]
     return x0, score
 
@@ -149,5 +167,6 @@ class WarmStart:
             self.scores = None
             x0 = _free(st, shifted)
             return np.minimum(np.maximum(x0, form.lbx, out=x0), form.ubx, out=x0)  # clip
-        x0, self.scores = best_candidate(form, scorer, candidates(st, form, shifted, p), p)
+        buf = scorer.args[0] if isinstance(scorer, BufferedCall) else None
+        x0, self.scores = best_candidate(form, scorer, candidates(st, form, shifted, p, buf), p)
         return x0
