@@ -88,7 +88,8 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
     solve, scorer, terms = by["solve"], by["scorer"], by["terms"]
     act = acts * per
     rest = act - solve - scorer - terms
-    return {"config": config, "agents": n, "periods": periods, "stats": stats,
+    level = getattr(pols[0], "stats_level", "full (no levels)")  # the level the policy ran
+    return {"config": config, "agents": n, "periods": periods, "stats": level,
             "act_us": act, "solve_us": solve, "scorer_us": scorer, "terms_us": terms,
             "rest_us": rest,
             "rest_over_solve": rest / solve, "rest_over_solve_and_scorer": rest / (solve + scorer),
