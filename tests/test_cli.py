@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-import heatmon.report
+import heatmon.plots
 from heatmon.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -64,7 +64,7 @@ def test_metrics_are_written_before_the_figures(tmp_path, monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(heatmon.report, "plot_rollout", interrupted)
+    monkeypatch.setattr(heatmon.plots, "plot_rollout", interrupted)  # drawn by draw_figures
     assert main(["rollout", "--config", CFG, "--policy", "hover", "--duration", "0.5",
                  "--out", str(tmp_path), "--no-progress"]) == 130
     # one line, no traceback
