@@ -27,8 +27,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 import heatmon_env
 from agents.base import make_policy
 from agents.nmpc.calls import BufferedCall
@@ -39,7 +37,7 @@ RESULTS = Path("runs") / "bench" / "nmpc_act.json"
 class _Timed(BufferedCall):
     """A :class:`BufferedCall` whose calls add their thread CPU time to ``total``."""
 
-    def __init__(self, call: BufferedCall) -> None:  # noqa: super-init not called: a proxy
+    def __init__(self, call: BufferedCall) -> None:  # a proxy: the bound arrays are the call's
         self.call = call
         self.function, self.args, self.res = call.function, call.args, call.res
         self.names_in, self.names_out = call.names_in, call.names_out

@@ -96,7 +96,7 @@ def _drop(value: Any, z: Any) -> Any:
             arr = z[value[ARRAY_REF]]
             out = arr.tolist()
             if value.get("none"):
-                out = [None if v != v else v for v in out]  # NaN -> None
+                out = [None if isinstance(v, float) and math.isnan(v) else v for v in out]
             return out
         return {k: _drop(v, z) for k, v in value.items()}
     return value
