@@ -12,7 +12,7 @@ unknown serialized entry, or only ``vecnormalize.pkl``) is refused unless ``trus
 trust as you would trust code. ``trust`` is a real boolean (``"no"`` is refused, not
 true), and a campaign design cannot set it (:mod:`heatmon.campaign.controllers`).
 
-Crafted folders: ``train_config.json`` is validated by :class:`TrainConfig` (algorithm,
+Crafted folders: ``train_config.json`` is validated by :class:`ModelConfig` (algorithm,
 action mode, observation shape, action maps, ``action_hold >= 1``...), and a damaged
 ``model.zip``, a network that does not fit the shapes the file states, or observation
 statistics of another shape are refused in one line naming the file.
@@ -36,9 +36,10 @@ from .base import Policy, register_policy
 from .rl.action_map import ActionMap
 from .rl.obs_normalization import OBS_NORMALIZATION, ObsNormalization
 from .rl.observation import POI_START, learner_view
+from .rl.tokens import TokenLayout, env_shape, sort_tokens_by_heat
 from .validation import validate_options
 
-__all__ = ["LearnedPolicy", "TrainConfig", "UntrustedModelError"]
+__all__ = ["LearnedPolicy", "ModelConfig", "UntrustedModelError"]
 
 #: network outputs per action mode (velocity: v; bezier: c_2, c_3 offsets)
 ACTION_DIMS = {"velocity": 3, "bezier": 6}
@@ -60,10 +61,20 @@ class ActionMapConfig(_Strict):
     horizon: float = Field(gt=0)
 
 
-class TrainConfig(_Strict):
+class SetLayoutConfig(_Strict):
+    """The set layout of a set-network or family model (:class:`agents.rl.tokens.TokenLayout`)."""
+
+    m_max: int = Field(ge=1)
+    n_max: int = Field(ge=1)
+
+
+class ModelConfig(_Strict):
     """The part of a model folder's ``train_config.json`` that loading reads, validated.
 
-    The file holds more (the scenario, the measured throughput...), kept as written.
+    The file holds more (the training settings under ``"train"``, the scenario, the
+    measured throughput...), kept as written. ``set_layout`` marks a model of
+    :mod:`agents.rl.family` (observations in a :class:`agents.rl.tokens.TokenLayout`;
+    ``policy`` ``"set"``: the set network, ``"mlp"``: the sorted MLP on that layout).
     """
 
     model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
@@ -76,15 +87,30 @@ class TrainConfig(_Strict):
     norm_obs: bool = True
     action_hold: int = Field(default=1, ge=1)
     time_feature: bool = True
-    poi_order: Literal["env", "heat"] = "env"
+    poi_order: Literal["env", "heat", "set"] = "env"
     n_pois: int = Field(default=0, ge=0)
+    policy: Literal["mlp", "set"] = "mlp"
+    set_layout: SetLayoutConfig | None = None
+    set_width: int | None = Field(default=None, ge=1)
+    net_arch: list[Annotated[int, Field(ge=1)]] | None = None
 
     @model_validator(mode="after")
-    def _consistent(self) -> TrainConfig:
+    def _consistent(self) -> ModelConfig:
         modes = {m.mode for m in self.action_maps.values()}
         if modes != {self.action_mode}:
             raise ValueError(f"action_maps: every map must be in action_mode"
                              f" {self.action_mode!r}, got {sorted(modes)}")
+        if self.set_layout is not None or self.policy == "set":
+            from .rl.tokens import TokenLayout
+
+            if self.set_layout is None or (self.policy == "set") != (self.poi_order == "set"):
+                raise ValueError("set_layout: a set model needs set_layout and poi_order"
+                                 " 'set' (a sorted MLP on the layout: poi_order 'heat')")
+            size = TokenLayout(self.set_layout.m_max, self.set_layout.n_max).size
+            if self.observation_shape != [size]:
+                raise ValueError(f"observation_shape: must be [{size}] for set_layout"
+                                 f" {self.set_layout.model_dump()}, got {self.observation_shape}")
+            return self
         room = (self.observation_shape[0] - POI_START) // 3
         if self.poi_order == "heat" and not 1 <= self.n_pois <= room:
             raise ValueError(f"n_pois: must be in [1, {room}] with poi_order 'heat' for an"
@@ -107,7 +133,7 @@ def _first_line(err: BaseException) -> str:
 
 
 def _read_train_config(path: Path) -> dict[str, Any]:
-    """``train_config.json`` of a model folder, validated (:class:`TrainConfig`)."""
+    """``train_config.json`` of a model folder, validated (:class:`ModelConfig`)."""
     if not path.is_file():
         raise FileNotFoundError(f"path: {path} is missing (written by heatmon train)")
     try:
@@ -116,7 +142,7 @@ def _read_train_config(path: Path) -> dict[str, Any]:
         raise ValueError(f"path: {path} is not readable JSON ({_first_line(err)})") from None
     if not isinstance(data, dict):
         raise ValueError(f"path: {path} must hold a JSON object, got {type(data).__name__}")
-    validate_options(TrainConfig, f"path: {path}", data)
+    validate_options(ModelConfig, f"path: {path}", data)
     return data
 
 
@@ -176,6 +202,14 @@ def _safe_objects(model_path: Path, train_config: dict[str, Any]) -> dict[str, A
         "ep_info_buffer": None, "ep_success_buffer": None, "rollout_buffer_class": None,
         "replay_buffer_class": None, "target_entropy": None,
     }
+    if train_config.get("policy") == "set":  # the extractor's class, rebuilt from JSON
+        from .rl.set_policy import set_policy_kwargs
+        from .rl.tokens import TokenLayout
+
+        lay = train_config["set_layout"]
+        known["policy_kwargs"] = set_policy_kwargs(
+            TokenLayout(lay["m_max"], lay["n_max"]), train_config.get("net_arch"),
+            train_config.get("set_width") or 64)
     unknown = sorted(serialized - set(known))
     if unknown:
         raise UntrustedModelError(
@@ -248,7 +282,7 @@ class LearnedPolicy(Policy):
                          {"path": path, "device": device, "trust": trust})
         self.path, model_path = _resolve(path)
         self.train_config: dict[str, Any] = _read_train_config(self.path / "train_config.json")
-        cfg = TrainConfig.model_validate(self.train_config)
+        cfg = ModelConfig.model_validate(self.train_config)
         custom = None if trust else _safe_objects(model_path, self.train_config)
         cls = {"ppo": PPO, "sac": SAC}[cfg.algo]
         try:
@@ -270,6 +304,9 @@ class LearnedPolicy(Policy):
                       for ag, m in cfg.action_maps.items()}
         self._default_map = next(iter(self._maps.values()))
         self.n_pois = cfg.n_pois  # for poi_order "heat"
+        self._layout = None if cfg.set_layout is None else TokenLayout(
+            cfg.set_layout.m_max, cfg.set_layout.n_max)
+        self._env_shape: tuple[int, int, bool] | None = None  # (M, N, mask) of a set model
         self._norm: ObsNormalization | None = None
         npz_path, vn_path = self.path / OBS_NORMALIZATION, self.path / "vecnormalize.pkl"
         if not cfg.norm_obs:
@@ -300,7 +337,14 @@ class LearnedPolicy(Policy):
     def reset(self, env: Any, agent: str, seed: int | None = None) -> None:
         super().reset(env, agent, seed)
         shape = env.observation_space(agent).shape
-        if tuple(shape) != self.obs_shape:
+        if self._layout is not None:  # any M and N the layout holds
+            m, n = int(env.unwrapped.scenario.poi_slots), len(env.possible_agents)
+            if m > self._layout.m_max or n > self._layout.n_max:
+                raise ValueError(f"observation: the env has {m} POIs and {n} agents, the"
+                                 f" model at {self.path} holds at most"
+                                 f" {self._layout.m_max} and {self._layout.n_max}")
+            self._env_shape = (m, n, env_shape(int(shape[0]), m, n))
+        elif tuple(shape) != self.obs_shape:
             raise ValueError(f"observation: the env gives shape {tuple(shape)}, the model at"
                              f" {self.path} was trained on {self.obs_shape} (same number of"
                              " POIs and agents needed)")
@@ -315,6 +359,15 @@ class LearnedPolicy(Policy):
         """The observation as the network saw it in training (``t / T`` dropped and the
         POIs sorted if they were, then VecNormalize's statistics, frozen)."""
         cfg = self.train_config
+        if self._layout is not None:
+            if self._env_shape is None:
+                raise ValueError("observation: call reset(env, agent) first (a set model"
+                                 " reads M and N from the env)")
+            m, n, mask = self._env_shape
+            observation = self._layout.convert(observation, m, n, mask, time_feature=False)
+            if cfg.get("poi_order") == "heat":
+                observation = sort_tokens_by_heat(observation, self._layout)
+            return observation if self._norm is None else self._norm(observation)
         observation = learner_view(observation, time_feature=cfg.get("time_feature", True),
                                    poi_order=cfg.get("poi_order", "env"),
                                    n_pois=self.n_pois)

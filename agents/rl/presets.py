@@ -11,6 +11,12 @@ gamma = 0.98 (a horizon of about 50 decisions, 12.5 s), two hidden layers of 128
 the policy and the value, PPO rollouts of 64 decisions per copy, minibatch 512,
 observation and reward normalisation, and the model of the lowest mean heat cost on
 16 held-out episodes of the scenario's full length (seeds ``seed + 20000`` ..) kept.
+``family``: one model for every M in 3 .. 9 (:mod:`agents.rl.family`): the set network
+(:mod:`agents.rl.set_policy`), 16 batched copies per M, decisions every 5 control periods
+on 50 s episodes, gamma = 0.98, PPO rollouts of 32 decisions per slot, minibatch 1024,
+5 epochs, heads of 128 x 128, 30 min of CPU, the model of the lowest held-out cost
+(geometric mean over M = 5, 7, 9, 4 episodes each, every 150 k decisions) kept.
+
 Explicit arguments override a preset's values.
 """
 
@@ -27,5 +33,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         "gamma": 0.98, "net_arch": [128, 128], "n_steps": 64, "batch_size": 512,
         "norm_obs": True, "norm_reward": True, "heat_eval_episodes": 16,
         "heat_eval_freq": 100_000, "keep": "best",
+    },
+    "family": {
+        "policy": "set", "action_hold": 5, "duration": 50.0, "gamma": 0.98,
+        "net_arch": [128, 128], "n_steps": 32, "batch_size": 1024, "keep": "best",
+        "family": {"counts": [3, 4, 5, 6, 7, 8, 9], "eval_counts": [5, 7, 9], "copies": 16,
+                   "cpu_limit": 1800.0, "eval_every": 150_000, "eval_episodes": 4,
+                   "n_epochs": 5, "width": 64},
     },
 }

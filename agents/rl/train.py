@@ -44,7 +44,7 @@ from .evaluation import (
     reference_costs,
     write_references,
 )
-from .observation import POI_ORDERS
+from .config import TrainConfig, make_config
 from .run_support import (
     process_state,
     progress_callback,
@@ -53,43 +53,9 @@ from .run_support import (
     time_limit_callback,
 )
 
-__all__ = ["ALGOS", "learning_curve", "train"]
+__all__ = ["ALGOS", "learning_curve", "train", "train_from_config"]
 
 ALGOS = ("ppo", "sac")
-
-
-def _is_int(v: Any) -> bool:
-    """A whole number (``2e5`` included; not a boolean, not NaN)."""
-    return (isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
-            and float(v).is_integer())
-
-
-def _check_args(algo: str, timesteps: int, n_envs: int, duration: float | None,
-                **values: Any) -> None:
-    """One line naming the first option out of its range (NaN and inf refused)."""
-    if algo not in ALGOS:
-        raise ValueError(f"algo: must be one of {ALGOS}, got {algo!r}")
-    real = {"gamma": ("in (0, 1]", lambda x: 0 < x <= 1),
-            "learning_rate": ("> 0", lambda x: 0 < x < math.inf),
-            "ent_coef": (">= 0", lambda x: 0 <= x < math.inf),
-            "duration": ("> 0 [s]", lambda x: 0 < x < math.inf),
-            "time_limit": ("> 0 [s]", lambda x: 0 < x < math.inf)}
-    counts = {"timesteps": 1, "n_envs": 1, "n_steps": 1, "batch_size": 1, "action_hold": 1,
-              "eval_freq": 1, "n_eval_episodes": 1, "checkpoint_freq": 1,
-              "heat_eval_episodes": 0, "heat_eval_freq": 1, "seed": 0}
-    values = {"timesteps": timesteps, "n_envs": n_envs, "duration": duration, **values}
-    for key, v in values.items():
-        if v is None:
-            continue
-        if key in real:
-            rng, ok = real[key]
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not ok(float(v)):
-                raise ValueError(f"{key}: must be a finite number {rng}, got {v!r}")
-        elif key in counts and not (_is_int(v) and v >= counts[key]):
-            raise ValueError(f"{key}: must be an integer >= {counts[key]}, got {v!r}")
-    arch = values.get("net_arch")
-    if arch is not None and not (len(arch) >= 1 and all(_is_int(w) and w >= 1 for w in arch)):
-        raise ValueError(f"net_arch: must be hidden layer widths, integers >= 1, got {arch!r}")
 
 
 def train(
@@ -129,6 +95,8 @@ def train(
     heat_eval_seed: int | None = None,
     keep: str = "last",
     ent_coef: float = 0.0,
+    policy: str = "mlp",
+    family: dict[str, Any] | None = None,
     stop: Callable[[], bool] | None = None,
 ) -> Path:
     """Train a shared-parameter policy and save it to ``out``.
@@ -204,6 +172,13 @@ def train(
         heat cost (needs ``heat_eval_episodes > 0``).
     ent_coef : float
         PPO's entropy bonus.
+    policy : {"mlp", "set"}
+        An MLP over the env's observation, or the permutation-invariant set network
+        (:mod:`agents.rl.set_policy`; trained by :mod:`agents.rl.family`).
+    family : dict, optional
+        :class:`agents.rl.config.FamilyConfig`: one model for several POI counts
+        (:func:`agents.rl.family.train_family`; the scenario's ``pois.random.count`` is
+        replaced by each member's).
     stop : callable, optional
         Asked at every env step; once it returns True learning ends there (the CLI passes
         its Ctrl-C / SIGTERM flag). The model so far is saved as at the end, and
@@ -220,32 +195,38 @@ def train(
         When one ended ``learn``: raised again after the model so far and
         ``train_config.json`` (``"interrupted": true``) are saved.
     """
+    settings = {k: v for k, v in locals().items() if k != "stop"}
+    return train_from_config(make_config(**settings), stop=stop)
+
+
+def train_from_config(cfg: TrainConfig, stop: Callable[[], bool] | None = None) -> Path:
+    """Train from one :class:`~agents.rl.config.TrainConfig` (:func:`train` builds it from
+    its arguments); ``train_config.json`` records it under ``"train"``."""
+    if cfg.policy == "set" or cfg.family is not None:
+        from .family import train_from_family_config
+
+        return train_from_family_config(cfg)
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
 
-    from .wrappers import ACTION_MODES, make_vec_env
+    from .wrappers import make_vec_env
 
-    if n_envs is None:
-        n_envs = 64 if vector else 2
-    _check_args(algo, timesteps, n_envs, duration, gamma=gamma, learning_rate=learning_rate,
-                ent_coef=ent_coef, time_limit=time_limit, n_steps=n_steps,
-                batch_size=batch_size, action_hold=action_hold, eval_freq=eval_freq,
-                n_eval_episodes=n_eval_episodes, checkpoint_freq=checkpoint_freq,
-                heat_eval_episodes=heat_eval_episodes, heat_eval_freq=heat_eval_freq,
-                seed=seed, net_arch=None if net_arch is None else list(net_arch))
-    if not vector and int(action_hold) != 1:
-        raise ValueError("action_hold: needs the batched env (vector=True)")
-    if not vector and (not time_feature or heat_eval_episodes or poi_order != "env"):
-        raise ValueError("time_feature=False, poi_order and heat_eval_episodes: need the"
-                         " batched env (vector=True)")
-    if poi_order not in POI_ORDERS:
-        raise ValueError(f"poi_order: must be one of {POI_ORDERS}, got {poi_order!r}")
-    if keep not in ("last", "best") or (keep == "best" and not heat_eval_episodes):
-        raise ValueError(f"keep: must be 'last' or 'best' (with heat_eval_episodes > 0),"
-                         f" got {keep!r}")
-    if action_mode not in ACTION_MODES:
-        raise ValueError(f"action_mode: must be one of {ACTION_MODES}, got {action_mode!r}")
+    config, algo, timesteps, seed = cfg.config, cfg.algo, cfg.timesteps, cfg.seed
+    out, log_dir, action_mode = cfg.out, cfg.log_dir, cfg.action_mode
+    n_envs = cfg.n_envs if cfg.n_envs is not None else (64 if cfg.vector else 2)
+    duration, norm_reward, subprocess = cfg.duration, cfg.norm_reward, cfg.subprocess
+    n_steps, batch_size, learning_rate = cfg.n_steps, cfg.batch_size, cfg.learning_rate
+    gamma, eval_freq, n_eval_episodes = cfg.gamma, cfg.eval_freq, cfg.n_eval_episodes
+    checkpoint_freq, progress_bar = cfg.checkpoint_freq, cfg.progress_bar
+    torch_threads, time_limit, overrides = cfg.torch_threads, cfg.time_limit, cfg.overrides
+    vector, action_hold, net_arch, norm_obs = cfg.vector, cfg.action_hold, cfg.net_arch, \
+        cfg.norm_obs
+    references, reference_kwargs = cfg.references, cfg.reference_kwargs
+    time_feature, poi_order, keep, ent_coef = cfg.time_feature, cfg.poi_order, cfg.keep, \
+        cfg.ent_coef
+    heat_eval_episodes, heat_eval_freq = cfg.heat_eval_episodes, cfg.heat_eval_freq
+    heat_eval_seed = cfg.heat_eval_seed
     ov = dict(overrides or {})
     if duration is not None:
         ov["duration"] = float(duration)
@@ -259,8 +240,6 @@ def train(
         subprocess = n_envs > 1
 
     n_eval = int(n_eval_episodes)
-    if n_eval < 1:
-        raise ValueError(f"n_eval_episodes: must be >= 1, got {n_eval_episodes}")
     eval_seed = int(seed) + 10_000
     eval_seeds = list(range(eval_seed, eval_seed + n_eval))
     ref_costs = (reference_costs(scenario, eval_seeds, list(references), reference_kwargs,
@@ -353,6 +332,9 @@ def train(
 
     par = NormalizedActionParallelEnv(scenario, action_mode=action_mode)
     meta = {
+        # the settings with the scenario written out: the file alone rebuilds the run
+        "train": cfg.model_copy(update={"config": eval_scenario.model_dump(mode="json"),
+                                        "overrides": {}}).model_dump(mode="json"),
         "algo": algo,
         "config": str(config) if isinstance(config, (str, Path)) else None,
         "overrides": ov,

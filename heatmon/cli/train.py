@@ -10,8 +10,9 @@ from pathlib import Path
 from typing import Any
 
 import agents.rl.train as _train
+from agents.rl.config import make_config, read_config
 from agents.rl.presets import PRESETS
-from agents.rl.train import ALGOS, train
+from agents.rl.train import ALGOS, train_from_config
 
 from .common import UsageError, check_number, parse_pairs
 from .extras import plain
@@ -41,23 +42,49 @@ def _reference_kwargs(items: list[str] | None, specs: list[str]) -> dict[str, di
     return out
 
 
-#: options a preset may set, with the value when neither the preset nor the command does
-_DEFAULTS: dict[str, Any] = {
-    "n_envs": None, "action_hold": 1, "net_arch": None, "norm_obs": True, "duration": None,
-    "norm_reward": True, "gamma": 0.99, "time_feature": True, "poi_order": "env",
-    "heat_eval_episodes": 0,
-    "heat_eval_freq": None, "keep": "last", "n_steps": None, "batch_size": None,
-}
+#: TrainConfig fields a preset may set (the CLI's flag of the same name, dashes for _)
+_PRESET_KEYS = ("n_envs", "action_hold", "net_arch", "norm_obs", "duration", "norm_reward",
+                "gamma", "time_feature", "poi_order", "heat_eval_episodes", "heat_eval_freq",
+                "keep", "n_steps", "batch_size", "policy", "family")
 
 
-def _options(args: argparse.Namespace) -> dict[str, Any]:
-    """The preset's values, overridden by every option given on the command line."""
-    preset = PRESETS[args.preset] if args.preset else {}
-    opts = {}
-    for key, default in _DEFAULTS.items():
-        given = getattr(args, key, None)
-        opts[key] = given if given is not None else preset.get(key, default)
-    return opts
+def _settings(args: argparse.Namespace) -> dict[str, Any]:
+    """TrainConfig settings: the ``--from`` file's, then the preset's, then every option
+    given on the command line (a flag left out changes nothing)."""
+    base: dict[str, Any] = {}
+    if args.from_file:
+        try:
+            base = read_config(args.from_file).model_dump()
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+    elif args.config is None or args.timesteps is None:
+        raise UsageError("train: give --config and --timesteps (or --from FILE)")
+    if args.preset:
+        base.update(PRESETS[args.preset])
+    given = {"config": args.config, "algo": args.algo, "timesteps": args.timesteps,
+             "seed": args.seed, "out": args.out, "action_mode": args.action_mode,
+             "log_dir": args.log_dir, "eval_freq": args.eval_freq,
+             "checkpoint_freq": args.checkpoint_freq, "vector": args.vector,
+             "n_eval_episodes": args.eval_episodes,
+             "time_limit": None if args.time_limit is None else 60.0 * args.time_limit,
+             **{k: getattr(args, k, None) for k in _PRESET_KEYS}}
+    base.update({k: v for k, v in given.items() if v is not None})
+    if args.set:
+        base["overrides"] = {**base.get("overrides", {}), **parse_pairs(args.set, "--set")}
+    if args.no_progress:
+        base["progress_bar"] = False
+    base.setdefault("out", f"runs/{base.get('algo', 'ppo')}")
+    if args.from_file and Path(base["out"]).resolve() == Path(args.from_file).resolve().parent:
+        raise UsageError(f"--out: give a folder other than {Path(args.from_file).parent}, whose"
+                         " train_config.json --from reads")
+    # a preset with its own held-out evaluation draws no reference lines unless asked
+    no_refs = args.no_references or (args.references is None
+                                     and bool(base.get("heat_eval_episodes")))
+    if args.references is not None or args.no_references or not args.from_file:
+        refs = None if no_refs else _specs(args.references or "nmpc,ptf,hover")
+        base["references"] = refs
+        base["reference_kwargs"] = _reference_kwargs(args.reference_arg, refs or []) or None
+    return base
 
 
 #: the range of every numeric option (check_number's keywords), checked before any work
@@ -79,29 +106,26 @@ def _check(args: argparse.Namespace) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     _check(args)
-    preset = PRESETS[args.preset] if args.preset else {}
-    # a preset with its own held-out evaluation draws no reference lines unless asked
-    no_refs = args.no_references or (args.references is None
-                                     and bool(preset.get("heat_eval_episodes")))
-    refs = None if no_refs else _specs(args.references or "nmpc,ptf,hover")
-    ref_kwargs = _reference_kwargs(args.reference_arg, refs or [])
+    try:
+        cfg = make_config(**_settings(args))
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     stop = StopOnSigint()
-    out_dir = args.out or f"runs/{args.algo}"
     started = time.time()
     try:
         with stop:  # Ctrl-C / SIGTERM: learning ends after the current step, model saved
-            out = train(args.config, args.algo, args.timesteps, args.seed, out_dir,
-                        action_mode=args.action_mode, log_dir=args.log_dir,
-                        eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq,
-                        progress_bar=not args.no_progress,
-                        time_limit=None if args.time_limit is None else 60.0 * args.time_limit,
-                        overrides=parse_pairs(args.set, "--set"), vector=args.vector,
-                        n_eval_episodes=args.eval_episodes,
-                        references=refs, reference_kwargs=ref_kwargs, stop=stop,
-                        **_options(args))
+            out = train_from_config(cfg, stop=stop)
     except KeyboardInterrupt as err:  # a second signal: train saved the model, then raised
-        return _interrupted(Path(out_dir), exit_code(err, stop.signum), started)
+        return _interrupted(Path(cfg.out), exit_code(err, stop.signum), started)
     meta = json.loads((out / "train_config.json").read_text())
+    if "family_counts" in meta:
+        he = meta["heat_eval"]
+        print(f"saved {out / 'model.zip'} ({meta['policy']} policy, M in"
+              f" {meta['family_counts']}, {meta['timesteps']} decisions in"
+              f" {meta['cpu_time_s']:.0f} s of CPU); held-out heat cost, geometric mean over"
+              f" M = {list(he['costs'])}: best {he['best_geo_mean']:.4g} at"
+              f" {he['best_steps']} decisions (kept)")
+        return 0
     if meta.get("interrupted"):
         return _interrupted(out, stop.exit_code, started)
     print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
@@ -141,17 +165,24 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser("train", help="train a shared-parameter SB3 policy (PPO/SAC)",
                               description=plain(_train.__doc__ or ""),
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", required=True, help="scenario YAML")
-    p.add_argument("--algo", choices=ALGOS, default="ppo")
-    p.add_argument("--timesteps", type=int, required=True, help="total env steps")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", default=None, help="scenario YAML (needed without --from)")
+    p.add_argument("--from", dest="from_file", default=None, metavar="FILE",
+                   help="the settings of an earlier run (its train_config.json; the scenario"
+                        " is stored in it); options given override them")
+    p.add_argument("--algo", choices=ALGOS, default=None, help="default ppo")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="total env steps (needed without --from)")
+    p.add_argument("--seed", type=int, default=None, help="default 0")
+    p.add_argument("--policy", choices=("mlp", "set"), default=None,
+                   help="an MLP over the observation (default), or the permutation-invariant"
+                        " set network trained on a family of POI counts (agents/rl/family.py)")
     p.add_argument("--out", default=None,
                    help="output folder (model.zip, ...; default runs/ALGO)")
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="named settings (agents/rl/presets.py); options given override them")
     p.add_argument("--n-envs", type=int, default=None,
                    help="env copies (batched: default 64; SuperSuit: default 2 worker processes)")
-    p.add_argument("--vector", action=argparse.BooleanOptionalAction, default=True,
+    p.add_argument("--vector", action=argparse.BooleanOptionalAction, default=None,
                    help="train on the batched env (default); --no-vector: SuperSuit copies")
     p.add_argument("--action-hold", type=int, default=None, metavar="K",
                    help="control periods per decision (batched env; default 1)")
@@ -165,7 +196,8 @@ def register(subparsers: Any) -> None:
                    help="POI blocks as the env orders them (default) or hottest first"
                         " (batched env)")
     p.add_argument("--duration", type=float, default=None, help="training episode length [s]")
-    p.add_argument("--action-mode", choices=("velocity", "bezier"), default="velocity")
+    p.add_argument("--action-mode", choices=("velocity", "bezier"), default=None,
+                   help="default velocity")
     p.add_argument("--log-dir", default=None, help="TensorBoard/checkpoints/eval (default OUT)")
     p.add_argument("--norm-reward", action=argparse.BooleanOptionalAction, default=None,
                    help="VecNormalize reward scaling for the learner (default on)")
@@ -174,9 +206,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--batch-size", type=int, default=None, help="minibatch (default 256)")
     p.add_argument("--time-limit", type=float, default=None, metavar="MIN",
                    help="stop after MIN minutes of wall time")
-    p.add_argument("--eval-freq", type=int, default=50_000)
-    p.add_argument("--eval-episodes", type=int, default=2, metavar="N",
-                   help="held-out episodes per evaluation (seeds SEED+10000 ..)")
+    p.add_argument("--eval-freq", type=int, default=None, help="default 50000")
+    p.add_argument("--eval-episodes", type=int, default=None, metavar="N",
+                   help="held-out episodes per evaluation (seeds SEED+10000 ..; default 2)")
     p.add_argument("--heat-eval-episodes", type=int, default=None, metavar="N",
                    help="held-out heat-cost evaluation on N episodes of the scenario's length"
                    " (batched env; default 0: off)")
@@ -191,7 +223,7 @@ def register(subparsers: Any) -> None:
                    help="constructor argument of a reference, e.g. ptf.beta=4; repeatable")
     p.add_argument("--no-references", action="store_true",
                    help="no reference lines (skips their rollouts)")
-    p.add_argument("--checkpoint-freq", type=int, default=100_000)
+    p.add_argument("--checkpoint-freq", type=int, default=None, help="default 100000")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="scenario override, e.g. --set pois.random.count=7")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

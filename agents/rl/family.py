@@ -1,0 +1,192 @@
+"""One model for a family of scenarios: PPO on random scenarios of several M at once.
+
+:func:`train_family` trains a shared-parameter PPO policy on a
+:class:`agents.rl.mixed.MixedSetVecEnv` (one batched env per POI count, every
+observation in one :class:`~agents.rl.tokens.TokenLayout`), with either the
+permutation-invariant :class:`~agents.rl.set_policy.SetExtractor` (``policy="set"``) or
+an MLP over the same layout with the POI tokens hottest first (``policy="mlp"``, the
+baseline; its entries standardised by ``VecNormalize``). Every ``eval_every`` decisions
+it measures the held-out heat cost on full-length episodes at each evaluation M (seeds
+``seed + 30_000 + 100 M ..``, never used in training) and keeps the model of the lowest
+geometric mean over the M (``best/``). The budget is CPU time of this process
+(``time.process_time``), so that a shared machine gives the same run; an optional wall
+time limit stops it earlier (then ``timesteps`` in ``train_config.json`` is the number
+of decisions that reproduces it).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from heatmon_env.atomic import write_text
+from heatmon_env.scenario import load_scenario
+
+from .heat_eval import heat_cost
+from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
+from .run_support import process_state, save_model
+from .set_policy import set_policy_kwargs
+from .tokens import TokenLayout, sort_tokens_by_heat
+
+__all__ = ["family_heat_cost", "train_family"]
+
+#: seeds of the model-selection episodes: ``seed + SELECTION_SEED ..``
+SELECTION_SEED = 30_000
+
+
+def family_heat_cost(predict: Any, config: Any, m: int, layout: TokenLayout, n: int,
+                     seed: int, *, action_hold: int, policy: str,
+                     norm: ObsNormalization | None = None, duration: float | None = None,
+                     overrides: dict[str, Any] | None = None) -> np.ndarray:
+    """Heat cost of ``n`` episodes (copies seeded ``seed + e``) at POI count ``m``."""
+    sc = load_scenario(config, **{**(overrides or {}), "pois.random.count": int(m)})
+    n_agents = len(sc.agent_names)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        o = layout.convert(obs, m, n_agents, False, time_feature=False)
+        if policy == "mlp":
+            o = sort_tokens_by_heat(o, layout)
+        if norm is not None:
+            o = norm(o)
+        return predict(o)
+
+    return heat_cost(act, sc, int(n), int(seed), action_mode="velocity",
+                     action_hold=action_hold, duration=duration)
+
+
+def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts: list[int],
+                 policy: str = "set", timesteps: int = 10_000_000, cpu_limit_s: float = 1800.0,
+                 seed: int = 0, copies: int = 8, action_hold: int = 5, duration: float = 50.0,
+                 gamma: float = 0.98, n_steps: int = 64, batch_size: int = 512,
+                 learning_rate: float = 3e-4, n_epochs: int = 5, net_arch: list[int] | None = None,
+                 width: int = 64, eval_every: int = 250_000, eval_episodes: int = 6,
+                 overrides: dict[str, Any] | None = None, torch_threads: int = 1,
+                 wall_limit_s: float | None = None, meta_extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Train, save ``model.zip`` (the best by held-out cost) and ``train_config.json``.
+
+    Returns the metadata written (``train_config.json`` holds it plus ``meta_extra``).
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .mixed import make_family_vec_env
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ov = dict(overrides or {})
+    probe = load_scenario(config, **ov)
+    n_agents = len(probe.agent_names)
+    layout = TokenLayout(max(max(counts), max(eval_counts)), n_agents)
+    order = "set" if policy == "set" else "heat"
+    venv = make_family_vec_env(config, counts, copies, layout, action_hold=action_hold,
+                               poi_order=order, overrides={**ov, "duration": float(duration)})
+    venv = VecNormalize(venv, norm_obs=policy == "mlp", norm_reward=True, clip_obs=10.0,
+                        gamma=gamma)
+    venv.seed(int(seed))
+    arch = list(net_arch or [128, 128])
+    pk = set_policy_kwargs(layout, arch, width) if policy == "set" else {"net_arch": arch}
+    log: dict[str, Any] = {"steps": [], "cpu_s": [], "costs": {str(m): [] for m in eval_counts},
+                           "geo_mean": [], "best_steps": None, "best_geo_mean": None}
+    best_dir = out / "best"
+    best_dir.mkdir(exist_ok=True)
+    cpu0, wall0 = time.process_time(), time.monotonic()
+
+    class Budget(BaseCallback):
+        def _evaluate(self) -> None:
+            vn = self.model.get_vec_normalize_env()
+            norm = ObsNormalization.from_vecnormalize(vn) if vn.norm_obs else None
+
+            def predict(o: np.ndarray) -> np.ndarray:
+                return self.model.predict(o, deterministic=True)[0]
+
+            means = []
+            for m in eval_counts:
+                c = family_heat_cost(predict, config, m, layout, eval_episodes,
+                                     seed + SELECTION_SEED + 100 * m,
+                                     action_hold=action_hold, policy=policy, norm=norm,
+                                     overrides=ov)
+                log["costs"][str(m)].append(float(c.mean()))
+                means.append(float(c.mean()))
+            geo = float(np.exp(np.mean(np.log(means))))
+            log["steps"].append(int(self.num_timesteps))
+            log["cpu_s"].append(time.process_time() - cpu0)
+            log["geo_mean"].append(geo)
+            if log["best_geo_mean"] is None or geo < log["best_geo_mean"]:
+                log["best_geo_mean"], log["best_steps"] = geo, int(self.num_timesteps)
+                save_model(self.model, best_dir / "model.zip")
+                if norm is not None:
+                    norm.save(best_dir / OBS_NORMALIZATION)
+            write_text(out / "heat_eval.json", json.dumps(log, indent=1))
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps // eval_every > self._done:
+                self._done = self.num_timesteps // eval_every
+                self._evaluate()
+            if wall_limit_s is not None and time.monotonic() - wall0 >= wall_limit_s:
+                return False
+            return time.process_time() - cpu0 < cpu_limit_s
+
+        def _on_training_start(self) -> None:
+            self._done = 0
+
+        def _on_training_end(self) -> None:
+            self._evaluate()
+
+    with process_state(torch_threads):
+        model = PPO("MlpPolicy", venv, n_steps=int(n_steps), batch_size=int(batch_size),
+                    learning_rate=learning_rate, gamma=gamma, gae_lambda=0.95, n_epochs=int(n_epochs),
+                    clip_range=0.2, seed=int(seed), verbose=0, device="cpu",
+                    policy_kwargs=pk)
+        model.learn(total_timesteps=int(timesteps), callback=Budget(), progress_bar=False)
+    cpu = time.process_time() - cpu0
+    maps = {ag: m.to_dict() for ag, m in venv.venv.venv.venvs[0].action_maps.items()}
+    venv.close()
+    for name in ("model.zip", OBS_NORMALIZATION):  # the kept model is the best one
+        src = best_dir / name
+        if src.is_file():
+            (out / name).write_bytes(src.read_bytes())
+    meta = {
+        "algo": "ppo", "action_mode": "velocity", "policy": policy,
+        "set_layout": layout.to_dict(), "set_width": int(width) if policy == "set" else None,
+        "observation_shape": [layout.size], "net_arch": arch, "action_maps": maps,
+        "agents": list(maps),
+        "norm_obs": policy == "mlp", "action_hold": int(action_hold), "time_feature": False,
+        "poi_order": "set" if policy == "set" else "heat", "family_counts": list(counts),
+        "seed": int(seed), "copies_per_member": int(copies), "duration": float(duration),
+        "gamma": gamma, "n_steps": int(n_steps), "batch_size": int(batch_size),
+        "learning_rate": learning_rate, "n_epochs": int(n_epochs), "timesteps": int(model.num_timesteps),
+        "cpu_time_s": cpu, "cpu_limit_s": float(cpu_limit_s),
+        "wall_time_s": time.monotonic() - wall0, "wall_limit_s": wall_limit_s,
+        "env_steps_per_cpu_s": model.num_timesteps * action_hold / max(cpu, 1e-9),
+        "heat_eval": log, **(meta_extra or {}),
+    }
+    write_text(out / "train_config.json", json.dumps(meta, indent=2))
+    return meta
+
+
+def train_from_family_config(cfg: Any) -> Path:
+    """:func:`train_family` from a :class:`agents.rl.config.TrainConfig` (``policy="set"``
+    or a ``family``); its dump, with the scenario written out, goes to
+    ``train_config.json["train"]``."""
+    from .config import FamilyConfig
+
+    fam = cfg.family or FamilyConfig()
+    scenario = load_scenario(cfg.config, **cfg.overrides)
+    record = cfg.model_copy(update={"config": scenario.model_dump(mode="json"),
+                                    "overrides": {}, "family": fam}).model_dump(mode="json")
+    train_family(scenario, cfg.out, counts=fam.counts, eval_counts=fam.eval_counts,
+                 policy=cfg.policy, timesteps=cfg.timesteps, cpu_limit_s=fam.cpu_limit,
+                 seed=cfg.seed, copies=fam.copies, action_hold=cfg.action_hold,
+                 duration=cfg.duration or scenario.duration, gamma=cfg.gamma,
+                 n_steps=cfg.n_steps or 32, batch_size=cfg.batch_size or 1024,
+                 learning_rate=cfg.learning_rate, n_epochs=fam.n_epochs,
+                 net_arch=cfg.net_arch, width=fam.width, eval_every=fam.eval_every,
+                 eval_episodes=fam.eval_episodes, torch_threads=cfg.torch_threads,
+                 wall_limit_s=cfg.time_limit,
+                 meta_extra={"train": record})
+    return Path(cfg.out)
