@@ -375,6 +375,16 @@ class LearnedPolicy(Policy):
             return np.asarray(observation, dtype=np.float32)
         return self._norm(observation)
 
+    def batch_actions(self, observations: Any, n_pois: int, n_agents: int,
+                      poi_mask: bool = False) -> NDArray[np.float32]:
+        """Deterministic normalised actions ``(K, k)`` for env observations ``(K, D)`` of a
+        scenario with ``n_pois`` POI slots and ``n_agents`` agents (a set or family model:
+        any M and N its layout holds; e.g. for an evaluation on the batched env)."""
+        if self._layout is None:
+            raise ValueError(f"path: {self.path} is not a set or family model")
+        self._env_shape = (int(n_pois), int(n_agents), bool(poi_mask))
+        return self.normalized_action(observations)
+
     def normalized_action(self, observation: Any) -> NDArray[np.float32]:
         """The deterministic network action in ``[-1, 1]^k``."""
         a, _ = self.model.predict(self.normalize(observation), deterministic=True)
