@@ -20,7 +20,7 @@ def _tokens(rng: np.random.Generator, layout: TokenLayout, m: int, n: int) -> np
     """Random observations in ``layout`` with ``m`` POIs and ``n`` agents present."""
     o = np.zeros((5, layout.size), np.float32)
     o[:, :9] = rng.normal(size=(5, 9))
-    own, pois, mates = layout.split(o)
+    _own, pois, mates = layout.split(o)
     pois = rng.normal(size=pois.shape).astype(np.float32)
     pois[..., 2] = rng.uniform(0, 10, pois.shape[:-1])
     pois[..., 3] = np.arange(layout.m_max) < m
@@ -120,8 +120,8 @@ def test_layout_reads_the_env_observation_and_its_event_mask():
     ({"family": {"counts": [3, 0]}},
      "family.counts: must be a non-empty list of POI counts in [1, 64], got [3, 0]"),
     ({"family": {"cpu_limit": -5}}, "family.cpu_limit: must be a finite number > 0 [s], got -5"),
-    ({"policy": "set", "algo": "sac"}, "policy: the set network and family training need algo"
-                                       " 'ppo', the batched env and action_mode 'velocity'"),
+    ({"policy": "set", "algo": "sac"}, ("policy: the set network and family training need algo"
+                                       " 'ppo', the batched env and action_mode 'velocity'")),
 ])
 def test_a_bad_setting_is_one_line_naming_field_and_range(settings, says):
     with pytest.raises(ValueError) as err:

@@ -195,5 +195,6 @@ def read_config(path: str | Path) -> TrainConfig:
     except (OSError, UnicodeDecodeError, ValueError) as err:
         raise ValueError(f"--from: {p} is not a readable JSON file ({err})") from None
     if not isinstance(data, dict) or not isinstance(data.get("train"), dict):
-        raise ValueError(f"--from: {p} holds no 'train' settings (written by heatmon train)")
+        msg = f"--from: {p} holds no 'train' settings (written by heatmon train)"
+        raise ValueError(msg)  # noqa: TRY004 - a bad file, reported as the loader does
     return make_config(**data["train"])

@@ -65,7 +65,7 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
                  learning_rate: float = 3e-4, n_epochs: int = 5, net_arch: list[int] | None = None,
                  width: int = 64, eval_every: int = 250_000, eval_episodes: int = 6,
                  overrides: dict[str, Any] | None = None, torch_threads: int = 1,
-                 wall_limit_s: float | None = None, meta_extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                 wall_limit_s: float | None = None, stop: Any = None, meta_extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """Train, save ``model.zip`` (the best by held-out cost) and ``train_config.json``.
 
     Returns the metadata written (``train_config.json`` holds it plus ``meta_extra``).
@@ -129,10 +129,13 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
                 self._evaluate()
             if wall_limit_s is not None and time.monotonic() - wall0 >= wall_limit_s:
                 return False
+            if stop is not None and stop():  # Ctrl-C / SIGTERM: end here, save as at the end
+                self.stopped = True
+                return False
             return time.process_time() - cpu0 < cpu_limit_s
 
         def _on_training_start(self) -> None:
-            self._done = 0
+            self._done, self.stopped = 0, False
 
         def _on_training_end(self) -> None:
             self._evaluate()
@@ -142,7 +145,8 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
                     learning_rate=learning_rate, gamma=gamma, gae_lambda=0.95, n_epochs=int(n_epochs),
                     clip_range=0.2, seed=int(seed), verbose=0, device="cpu",
                     policy_kwargs=pk)
-        model.learn(total_timesteps=int(timesteps), callback=Budget(), progress_bar=False)
+        budget = Budget()
+        model.learn(total_timesteps=int(timesteps), callback=budget, progress_bar=False)
     cpu = time.process_time() - cpu0
     maps = {ag: m.to_dict() for ag, m in venv.venv.venv.venvs[0].action_maps.items()}
     venv.close()
@@ -162,6 +166,7 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
         "learning_rate": learning_rate, "n_epochs": int(n_epochs), "timesteps": int(model.num_timesteps),
         "cpu_time_s": cpu, "cpu_limit_s": float(cpu_limit_s),
         "wall_time_s": time.monotonic() - wall0, "wall_limit_s": wall_limit_s,
+        "interrupted": bool(budget.stopped),
         "env_steps_per_cpu_s": model.num_timesteps * action_hold / max(cpu, 1e-9),
         "heat_eval": log, **(meta_extra or {}),
     }
@@ -169,9 +174,10 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
     return meta
 
 
-def train_from_family_config(cfg: Any) -> Path:
+def train_from_family_config(cfg: Any, stop: Any = None) -> Path:
     """:func:`train_family` from a :class:`agents.rl.config.TrainConfig` (``policy="set"``
-    or a ``family``); its dump, with the scenario written out, goes to
+    or a ``family``; ``stop()`` True ends learning there, as in :func:`agents.rl.train.train`,
+    and the file says ``"interrupted": true``); its dump, with the scenario written out, goes to
     ``train_config.json["train"]``."""
     from .config import FamilyConfig
 
@@ -187,6 +193,6 @@ def train_from_family_config(cfg: Any) -> Path:
                  learning_rate=cfg.learning_rate, n_epochs=fam.n_epochs,
                  net_arch=cfg.net_arch, width=fam.width, eval_every=fam.eval_every,
                  eval_episodes=fam.eval_episodes, torch_threads=cfg.torch_threads,
-                 wall_limit_s=cfg.time_limit,
+                 wall_limit_s=cfg.time_limit, stop=stop,
                  meta_extra={"train": record})
     return Path(cfg.out)

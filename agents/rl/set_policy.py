@@ -27,7 +27,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from .tokens import MATE_WIDTH, POI_WIDTH, SELF_WIDTH, TokenLayout
+from .tokens import MATE_WIDTH, SELF_WIDTH, TokenLayout
 
 __all__ = ["SetExtractor", "set_policy_kwargs"]
 

@@ -23,8 +23,6 @@ sign and the ordering of returns are kept; the statistics are saved in
 from __future__ import annotations
 
 import json
-import math
-import numbers
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -35,6 +33,7 @@ import numpy as np
 from heatmon_env.atomic import write_text
 from heatmon_env.scenario import Scenario, load_scenario
 
+from .config import TrainConfig, make_config
 from .evaluation import (
     DEFAULT_REFERENCES,
     EVALUATIONS,
@@ -44,7 +43,6 @@ from .evaluation import (
     reference_costs,
     write_references,
 )
-from .config import TrainConfig, make_config
 from .run_support import (
     process_state,
     progress_callback,
@@ -205,7 +203,7 @@ def train_from_config(cfg: TrainConfig, stop: Callable[[], bool] | None = None) 
     if cfg.policy == "set" or cfg.family is not None:
         from .family import train_from_family_config
 
-        return train_from_family_config(cfg)
+        return train_from_family_config(cfg, stop)
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization

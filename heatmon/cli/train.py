@@ -118,6 +118,8 @@ def _run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as err:  # a second signal: train saved the model, then raised
         return _interrupted(Path(cfg.out), exit_code(err, stop.signum), started)
     meta = json.loads((out / "train_config.json").read_text())
+    if meta.get("interrupted"):
+        return _interrupted(out, stop.exit_code, started)
     if "family_counts" in meta:
         he = meta["heat_eval"]
         print(f"saved {out / 'model.zip'} ({meta['policy']} policy, M in"
@@ -126,8 +128,6 @@ def _run(args: argparse.Namespace) -> int:
               f" M = {list(he['costs'])}: best {he['best_geo_mean']:.4g} at"
               f" {he['best_steps']} decisions (kept)")
         return 0
-    if meta.get("interrupted"):
-        return _interrupted(out, stop.exit_code, started)
     print(f"saved {out / 'model.zip'} ({meta['timesteps']} steps, "
           f"{meta['env_steps_per_s']:.0f} env steps/s, kept: {meta['keep']})")
     costs = {"learned (last model)": meta["last_model_heat_cost"], **meta["references"]}
