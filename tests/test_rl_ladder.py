@@ -92,7 +92,11 @@ def test_training_keeps_the_best_held_out_model(tmp_path):
 def test_preset_and_explicit_options():
     import argparse
 
-    from heatmon.cli.train import _options, register
+    from agents.rl.config import make_config
+    from heatmon.cli.train import _settings, register
+
+    def _options(a):  # the TrainConfig the command builds
+        return make_config(**_settings(a)).model_dump()
 
     sub = argparse.ArgumentParser().add_subparsers()
     register(sub)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from heatmon_env.atomic import write_text
+from heatmon_env.atomic import replacing, write_text
 from heatmon_env.scenario import load_scenario
 
 from .heat_eval import heat_cost
@@ -32,7 +32,7 @@ from .run_support import process_state, save_model
 from .set_policy import set_policy_kwargs
 from .tokens import TokenLayout, sort_tokens_by_heat
 
-__all__ = ["family_heat_cost", "train_family"]
+__all__ = ["family_curve", "family_heat_cost", "train_family", "train_from_family_config"]
 
 #: seeds of the model-selection episodes: ``seed + SELECTION_SEED ..``
 SELECTION_SEED = 30_000
@@ -56,6 +56,36 @@ def family_heat_cost(predict: Any, config: Any, m: int, layout: TokenLayout, n: 
 
     return heat_cost(act, sc, int(n), int(seed), action_mode="velocity",
                      action_hold=action_hold, duration=duration)
+
+
+def family_curve(log: dict[str, Any], path: str | Path,
+                 references: dict[str, dict[str, float]] | None = None) -> Path | None:
+    """Plot the held-out mean cost per evaluation M against the decisions of training
+    (``references``: ``{name: {M: cost}}`` drawn as dashed lines); None without data."""
+    import matplotlib.pyplot as plt
+
+    if not log["steps"]:
+        return None
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    steps = np.asarray(log["steps"]) / 1e6
+    for k, (m, costs) in enumerate(log["costs"].items()):
+        line, = ax.plot(steps, costs, marker="o", label=f"M = {m} (held-out mean)")
+        for name, ref in (references or {}).items():
+            if m in ref:
+                ax.axhline(ref[m], color=line.get_color(), ls="--" if k % 2 else ":",
+                           lw=1, label=f"{name}, M = {m}")
+    ax.set_yscale("log")
+    ax.set_xlabel("decisions (million, all slots)")
+    ax.set_ylabel("∫ξᵀHξ dt per 150 s episode")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    try:
+        with replacing(path) as tmp:
+            fig.savefig(tmp, dpi=120)
+    finally:
+        plt.close(fig)
+    return Path(path)
 
 
 def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts: list[int],
@@ -171,6 +201,7 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
         "heat_eval": log, **(meta_extra or {}),
     }
     write_text(out / "train_config.json", json.dumps(meta, indent=2))
+    family_curve(log, out / "learning_curve.png")
     return meta
 
 
