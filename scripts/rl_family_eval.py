@@ -80,13 +80,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--base-seed", type=int, default=7)
     ap.add_argument("--nmpc-results", default="docs/results/sec7_campaign")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--figure", default=None,
+                    help="the model's learning curve with the NMPC's and hover's means (PNG)")
+    ap.add_argument("--reuse", default=None, help="rows of an earlier --json (no runs)")
     ap.add_argument("--check", action="store_true",
                     help="compare one 5 s episode per M with heatmon.rollout.simulate")
     args = ap.parse_args(argv)
     policy = LearnedPolicy(args.model)
     rows = {}
     t0 = time.process_time()
-    for m in args.M:
+    if args.reuse:
+        rows = {int(k): v for k, v in json.loads(Path(args.reuse).read_text())["rows"].items()}
+    for m in [] if args.reuse else args.M:
         seeds = [paired_seed(args.base_seed, m, r) for r in range(args.replicates)]
         if args.check:
             from heatmon.rollout import simulate
@@ -113,6 +118,13 @@ def main(argv: list[str] | None = None) -> int:
         wins = "n/a" if nm is None else f"{int(np.sum(le < nm))}/{len(le)}"
         print(f"| {m} | {le.mean():.4g} | {nm_txt} | {ho.mean():.4g} | {ratio} |"
               f" {ho.mean() / le.mean():.1f} | {wins} | {int(np.sum(le <= ho / 10))}/{len(le)} |")
+    if args.figure:
+        from agents.rl.family import family_curve
+
+        log = json.loads((Path(args.model) / "train_config.json").read_text())["heat_eval"]
+        refs = {name: {str(m): float(np.mean(r[name])) for m, r in rows.items() if r[name]}
+                for name in ("nmpc", "hover")}
+        family_curve(log, args.figure, refs)
     if args.json:
         Path(args.json).write_text(json.dumps({"model": args.model, "rows": rows}, indent=1))
     return 0

@@ -68,11 +68,11 @@ def family_curve(log: dict[str, Any], path: str | Path,
         return None
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     steps = np.asarray(log["steps"]) / 1e6
-    for k, (m, costs) in enumerate(log["costs"].items()):
+    for m, costs in log["costs"].items():
         line, = ax.plot(steps, costs, marker="o", label=f"M = {m} (held-out mean)")
-        for name, ref in (references or {}).items():
+        for j, (name, ref) in enumerate((references or {}).items()):
             if m in ref:
-                ax.axhline(ref[m], color=line.get_color(), ls="--" if k % 2 else ":",
+                ax.axhline(ref[m], color=line.get_color(), ls=(":", "--", "-.")[j % 3],
                            lw=1, label=f"{name}, M = {m}")
     ax.set_yscale("log")
     ax.set_xlabel("decisions (million, all slots)")
