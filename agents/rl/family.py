@@ -10,8 +10,8 @@ it measures the held-out heat cost on full-length episodes at each evaluation M 
 ``seed + 30_000 + 100 M ..``, never used in training) and keeps the model of the lowest
 geometric mean over the M (``best/``). The budget is CPU time of this process
 (``time.process_time``), so that a shared machine gives the same run; an optional wall
-time limit stops it earlier (then ``timesteps`` in ``train_config.json`` is the number
-of decisions that reproduces it).
+time limit stops it earlier (then ``--timesteps`` set to ``timesteps_updated`` in
+``train_config.json`` repeats it).
 """
 
 from __future__ import annotations
@@ -178,6 +178,7 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
         budget = Budget()
         model.learn(total_timesteps=int(timesteps), callback=budget, progress_bar=False)
     cpu = time.process_time() - cpu0
+    rollout = int(n_steps) * venv.num_envs
     maps = {ag: m.to_dict() for ag, m in venv.venv.venv.venvs[0].action_maps.items()}
     venv.close()
     for name in ("model.zip", OBS_NORMALIZATION):  # the kept model is the best one
@@ -193,7 +194,12 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
         "poi_order": "set" if policy == "set" else "heat", "family_counts": list(counts),
         "seed": int(seed), "copies_per_member": int(copies), "duration": float(duration),
         "gamma": gamma, "n_steps": int(n_steps), "batch_size": int(batch_size),
-        "learning_rate": learning_rate, "n_epochs": int(n_epochs), "timesteps": int(model.num_timesteps),
+        "learning_rate": learning_rate, "n_epochs": int(n_epochs),
+        "timesteps": int(model.num_timesteps),
+        # the decisions of the rollouts the model was updated on: --timesteps set to this
+        # repeats a run a limit stopped mid-rollout
+        "timesteps_updated": int(model.num_timesteps) // rollout * rollout
+        if model.num_timesteps < int(timesteps) else int(model.num_timesteps),
         "cpu_time_s": cpu, "cpu_limit_s": float(cpu_limit_s),
         "wall_time_s": time.monotonic() - wall0, "wall_limit_s": wall_limit_s,
         "interrupted": bool(budget.stopped),
