@@ -11,13 +11,19 @@ from :func:`expected_action`, or replaced by the robot's hold action
 from __future__ import annotations
 
 import reprlib
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-__all__ = ["INVALID_ACTION_MODES", "action_shapes", "check_action", "expected_action"]
+from . import bezier
+
+__all__ = ["INVALID_ACTION_MODES", "action_shapes", "actions_one_by_one", "bezier_actions",
+           "check_action", "checked_action", "expected_action"]
+
+F = NDArray[np.float64]
 
 #: What ``step`` does with an invalid action: refuse it, or hold the robot and count it.
 INVALID_ACTION_MODES = ("raise", "hold")
@@ -67,3 +73,57 @@ def expected_action(space: spaces.Box, action_mode: str) -> str:
                 f" within {_vec(space.low[:3])} .. {_vec(space.high[:3])}")
     return (f"a finite array of shape (3,): (v_x, v_y, v_z) within {_vec(space.low)} .."
             f" {_vec(space.high)}")
+
+
+# ---------------------------------------------------------------------- the env's actions
+def bezier_actions(env: Any, actions: Mapping[str, Any], cp: F) -> bool:
+    """All agents' valid Bezier actions of ``env`` (a
+    :class:`heatmon_env.parallel.HeatMonitoringEnv`) written into ``cp`` at once; False
+    when the one-by-one path (which also checks each action) is needed."""
+    if env.action_mode != "bezier" or len(actions) != env.n_agents:
+        return False
+    values = list(actions.values())
+    if not all(type(v) is np.ndarray and v.dtype.kind in "iuf" for v in values):
+        return False  # lists, and arrays that np.asarray would upcast (bool to float)
+    try:
+        js = [env._index[ag] for ag in actions]
+        a = np.asarray(values)
+    except (KeyError, ValueError):
+        return False
+    if (a.shape[0] != env.n_agents
+            or a.shape[1:] not in action_shapes("bezier") or not np.isfinite(a).all()):
+        return False
+    lo, hi = env._bezier_bounds
+    cp[js] = np.minimum(np.maximum(a.reshape(env.n_agents, 12), lo), hi).reshape(-1, 4, 3)
+    return True
+
+def actions_one_by_one(env: Any, actions: Mapping[str, Any], cp: F) -> None:
+    """Each agent's action of ``env`` checked (:func:`checked_action`) into ``cp``."""
+    w = env.world
+    for ag in actions:  # before anything is counted
+        if ag not in env._index:
+            raise ValueError(f"actions: no agent named {ag!r}; the agents are"
+                             f" {', '.join(env.possible_agents)}")
+    for ag, act in actions.items():
+        j = env._index[ag]
+        a = checked_action(env, ag, act)
+        if a is None:  # invalid, and invalid_action="hold"
+            env._invalid_actions[j] += 1
+            cp[j] = bezier.hold(w.team.p[j])
+        elif env.action_mode == "bezier":
+            cp[j] = a.reshape(4, 3)
+        else:
+            cp[j] = bezier.constant_velocity(w.team.p[j], a, w.horizon)
+
+def checked_action(env: Any, agent: str, action: Any) -> F | None:
+    """The agent's action clipped to its space; None for an invalid one to hold, or a
+    ``ValueError`` naming the agent, the problem, the shape and the bounds."""
+    space = env.action_spaces[agent]
+    a, problem = check_action(action, action_shapes(env.action_mode))
+    if a is not None:
+        return np.clip(a, space.low, space.high)
+    if env.invalid_action == "hold":
+        return None
+    raise ValueError(
+        f"actions[{agent!r}]: {problem}; expected {expected_action(space, env.action_mode)}"
+        " (finite values outside are clipped; invalid_action='hold' holds the robot)")

@@ -127,10 +127,12 @@ class Comms:
         rows = np.arange(n)[:, None]
         return s[rows, plus] - s[rows, minus]
 
-    def update_infos(self, infos: dict[str, dict[str, Any]], index: dict[str, int]) -> None:
-        """Add each agent's view to its ``infos`` entry (``xi``, ``xi_error``, ``others``)."""
+    def update_infos(self, infos: dict[str, dict[str, Any]], index: dict[str, int],
+                     steps: int | None = None) -> None:
+        """Add each agent's view to its ``infos`` entry (``xi``, ``xi_error``, ``others``);
+        ``steps``: the world's periods when the infos were taken (default: now)."""
         w, dt = self.world, self.control_dt
-        k = w.steps  # ages from whole periods: exact multiples of control_dt
+        k = w.steps if steps is None else steps  # ages: exact multiples of control_dt
         if not self.active:  # the world's view: others' curves issued one period ago
             issued, age = max(k - 1, 0), min(k, 1) * dt
             for info in infos.values():

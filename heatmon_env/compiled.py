@@ -22,7 +22,7 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["cache_root", "compile_library", "find_compiler", "run_compiler"]
+__all__ = ["cache_root", "cached_library", "compile_library", "find_compiler", "run_compiler"]
 
 _log = logging.getLogger(__name__)
 
@@ -59,6 +59,24 @@ def run_compiler(cmd: list[str], cwd: str | Path, timeout: float) -> None:
         raise RuntimeError(f"{cmd[0]} took longer than {timeout} s") from None
     if proc.returncode != 0:
         raise RuntimeError(f"{cmd[0]} failed: {err.decode(errors='replace')[-300:]}")
+
+
+def _library_path(name: str, sources: dict[str, str], flags: list[str], cache: Path,
+                  opt: str, libs: list[str]) -> Path:
+    """Where the library of these sources, flags and CasADi version lives in ``cache``."""
+    h = hashlib.sha1()
+    for key in sorted(sources):
+        h.update(key.encode() + b"\0" + sources[key].encode() + b"\0")
+    h.update(" ".join([opt, *flags, *libs, ca.__version__]).encode())
+    return cache / f"{name}_{h.hexdigest()[:16]}.so"
+
+
+def cached_library(name: str, sources: dict[str, str], flags: list[str], cache: Path,
+                   opt: str = "-O2", libs: list[str] | None = None) -> Path | None:
+    """The library :func:`compile_library` made earlier from the same arguments, or None
+    (nothing is compiled)."""
+    lib = _library_path(name, sources, flags, cache, opt, list(libs or []) + ["-lm"])
+    return lib if lib.exists() else None
 
 
 def compile_library(name: str, sources: dict[str, str], flags: list[str], cache: Path,
@@ -100,12 +118,8 @@ def compile_library(name: str, sources: dict[str, str], flags: list[str], cache:
     libs = list(libs or []) + ["-lm"]
     if timeout is None:
         timeout = float(os.environ.get("HEATMON_JIT_TIMEOUT", "900"))
-    h = hashlib.sha1()
-    for key in sorted(sources):
-        h.update(key.encode() + b"\0" + sources[key].encode() + b"\0")
-    h.update(" ".join([opt, *flags, *libs, ca.__version__]).encode())
-    digest = h.hexdigest()[:16]
-    lib = cache / f"{name}_{digest}.so"
+    lib = _library_path(name, sources, flags, cache, opt, libs)
+    digest = lib.stem.rsplit("_", 1)[1]
     if stats is not None:
         stats["compile_cpu_s"] = 0.0
     if lib.exists():

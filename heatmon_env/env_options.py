@@ -17,7 +17,7 @@ __all__ = ["DEFAULT_CONFIG", "OPTIONS", "check_info_mode", "merge_overrides", "w
 
 #: the env's own keywords (everything else is a scenario field)
 OPTIONS = ("render_mode", "action_mode", "invalid_action", "info_mode", "max_cycles",
-           "overrides")
+           "overrides", "backend")
 #: the scenario of ``parallel_env()`` called without one (PettingZoo's tests do)
 DEFAULT_CONFIG = "single_uav"
 

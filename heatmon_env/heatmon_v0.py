@@ -28,20 +28,21 @@ __all__ = ["HeatMonitoringEnv", "env", "parallel_env"]
 def parallel_env(config: Config = DEFAULT_CONFIG, *, render_mode: str | None = None,
                  action_mode: str = "bezier", invalid_action: str = "raise",
                  info_mode: str = "arrays", max_cycles: int | None = None,
-                 overrides: Mapping[str, Any] | None = None,
+                 overrides: Mapping[str, Any] | None = None, backend: str = "auto",
                  **field_overrides: Any) -> HeatMonitoringEnv:
     """Make the parallel environment (see :class:`HeatMonitoringEnv` for the arguments)."""
     return HeatMonitoringEnv(config, render_mode=render_mode, action_mode=action_mode,
                              invalid_action=invalid_action, info_mode=info_mode,
-                             max_cycles=max_cycles, overrides=overrides, **field_overrides)
+                             max_cycles=max_cycles, overrides=overrides, backend=backend,
+                             **field_overrides)
 
 
 def env(config: Config = DEFAULT_CONFIG, *, render_mode: str | None = None,
         action_mode: str = "bezier", invalid_action: str = "raise", info_mode: str = "arrays",
         max_cycles: int | None = None, overrides: Mapping[str, Any] | None = None,
-        **field_overrides: Any):
+        backend: str = "auto", **field_overrides: Any):
     """The same environment under PettingZoo's AEC API, through its converter."""
     return parallel_to_aec(parallel_env(config, render_mode=render_mode, action_mode=action_mode,
                                         invalid_action=invalid_action, info_mode=info_mode,
                                         max_cycles=max_cycles, overrides=overrides,
-                                        **field_overrides))
+                                        backend=backend, **field_overrides))

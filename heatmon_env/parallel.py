@@ -13,13 +13,14 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from . import bezier
-from .actions import INVALID_ACTION_MODES, action_shapes, check_action, expected_action
+from .actions import INVALID_ACTION_MODES, actions_one_by_one, bezier_actions
 from .comms import Comms
 from .energy_env import energy_view
 from .env_options import DEFAULT_CONFIG, check_info_mode, merge_overrides, with_max_cycles
 from .heat import heat_bounds, sigma
 from .info import AgentInfo, SafetyInfo, safety_info
 from .info_arrays import ArrayInfos
+from .info_lazy import StepInfos
 from .observation import clip_to_box, observation_index, velocity_bound
 from .render import RENDER_MODES, RenderState
 from .scenario import Scenario, load_scenario
@@ -122,6 +123,12 @@ class HeatMonitoringEnv(ParallelEnv):
         The attribute ``max_cycles`` is the episode's length in either case.
     overrides : mapping, optional, keyword-only
         Scenario fields to replace, dotted for nested ones (``{"heat.k_d": 0.0}``).
+    backend : {"auto", "compiled", "vm"}, keyword-only
+        How the world evaluates its fused period (:class:`heatmon_env.world.World`):
+        ``"auto"`` (default) turns to the period compiled to C after a hundred periods
+        (cached; interpreted, with a ``RuntimeWarning``, when there is no C compiler),
+        ``"compiled"`` compiles it before the first period, ``"vm"`` never does. The
+        results are the same to the last bit.
     **field_overrides
         The same, as keywords (``duration=10``); a keyword that is neither an env option
         nor a scenario field is refused.
@@ -141,6 +148,7 @@ class HeatMonitoringEnv(ParallelEnv):
         info_mode: str = "arrays",
         max_cycles: int | None = None,
         overrides: Mapping[str, Any] | None = None,
+        backend: str = "auto",
         **field_overrides: Any,
     ) -> None:
         fields = with_max_cycles(config, max_cycles, merge_overrides(overrides, field_overrides))
@@ -160,7 +168,7 @@ class HeatMonitoringEnv(ParallelEnv):
         self.invalid_action = invalid_action
         self._invalid_actions = np.zeros(len(self.scenario.robots), int)  # this episode's
         self._obs_clips = np.zeros(len(self.scenario.robots), int)  # observations clipped
-        self.world = World(self.scenario)
+        self.world = World(self.scenario, backend=backend)
         self._comms = Comms(self.scenario, self.world)  # what each agent knows
         sc = self.scenario
         self.possible_agents = list(sc.agent_names)
@@ -225,7 +233,12 @@ class HeatMonitoringEnv(ParallelEnv):
         self._np_random: np.random.Generator | None = None
         self._last_step = None
         self._array_infos = ArrayInfos.of_world(self.possible_agents, self.world)
-        self.structured_infos: dict[str, AgentInfo] = {}  # of the last reset / step
+        self._infos: StepInfos | None = None  # of the last reset / step
+
+    @property
+    def structured_infos(self) -> dict[str, AgentInfo]:
+        """The structured infos of the last ``reset`` / ``step`` (whatever ``info_mode``)."""
+        return self._infos.structured() if self._infos is not None else {}
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -245,10 +258,10 @@ class HeatMonitoringEnv(ParallelEnv):
         self._obs_clips[:] = 0
         self.agents = list(self.possible_agents)
         self._last_step = None
-        obs, infos = self._observe()
+        obs = self._observe(invalid=False)
         if self.render_mode == "human":
             self.render()
-        return obs, self._public_infos(infos)
+        return obs, self._infos.public(self.info_mode)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
@@ -270,73 +283,22 @@ class HeatMonitoringEnv(ParallelEnv):
         for j in missing:
             cp[j] = bezier.resample(w.control_points[j], self.scenario.control_dt, w.horizon)
         res = w.step(cp)
-        out = self._finish_step(res)
-        for ag, info in out[4].items():
-            info["invalid_actions"] = int(self._invalid_actions[self._index[ag]])
-        return (*out[:4], self._public_infos(out[4]))
-
-    def _public_infos(self, infos: dict[str, AgentInfo]) -> dict:
-        """``infos`` in the env's ``info_mode``; the structured view kept."""
-        self.structured_infos = infos
-        return infos if self.info_mode == "structured" else self._array_infos(infos)
+        obs, rewards, terms, truncs = self._finish_step(res)
+        return obs, rewards, terms, truncs, self._infos.public(self.info_mode)
 
     def _bezier_actions(self, actions: Mapping[str, Any], cp: F) -> bool:
-        """All agents' valid Bezier actions at once; False when the one-by-one path (which
-        also checks each action) is needed."""
-        if self.action_mode != "bezier" or len(actions) != self.n_agents:
-            return False
-        values = list(actions.values())
-        if not all(type(v) is np.ndarray and v.dtype.kind in "iuf" for v in values):
-            return False  # lists, and arrays that np.asarray would upcast (bool to float)
-        try:
-            js = [self._index[ag] for ag in actions]
-            a = np.asarray(values)
-        except (KeyError, ValueError):
-            return False
-        if (a.shape[0] != self.n_agents
-                or a.shape[1:] not in action_shapes("bezier") or not np.isfinite(a).all()):
-            return False
-        lo, hi = self._bezier_bounds
-        cp[js] = np.minimum(np.maximum(a.reshape(self.n_agents, 12), lo), hi).reshape(-1, 4, 3)
-        return True
+        return bezier_actions(self, actions, cp)
 
     def _actions_one_by_one(self, actions: Mapping[str, Any], cp: F) -> None:
-        w = self.world
-        for ag in actions:  # before anything is counted
-            if ag not in self._index:
-                raise ValueError(f"actions: no agent named {ag!r}; the agents are"
-                                 f" {', '.join(self.possible_agents)}")
-        for ag, act in actions.items():
-            j = self._index[ag]
-            a = self._checked_action(ag, act)
-            if a is None:  # invalid, and invalid_action="hold"
-                self._invalid_actions[j] += 1
-                cp[j] = bezier.hold(w.team.p[j])
-            elif self.action_mode == "bezier":
-                cp[j] = a.reshape(4, 3)
-            else:
-                cp[j] = bezier.constant_velocity(w.team.p[j], a, w.horizon)
+        actions_one_by_one(self, actions, cp)
 
-    def _checked_action(self, agent: str, action: Any) -> F | None:
-        """The agent's action clipped to its space; None for an invalid one to hold, or a
-        ``ValueError`` naming the agent, the problem, the shape and the bounds."""
-        space = self.action_spaces[agent]
-        a, problem = check_action(action, action_shapes(self.action_mode))
-        if a is not None:
-            return np.clip(a, space.low, space.high)
-        if self.invalid_action == "hold":
-            return None
-        raise ValueError(
-            f"actions[{agent!r}]: {problem}; expected {expected_action(space, self.action_mode)}"
-            " (finite values outside are clipped; invalid_action='hold' holds the robot)")
-
-    def _finish_step(self, res: Any) -> tuple[dict, dict, dict, dict, dict]:
+    def _finish_step(self, res: Any) -> tuple[dict, dict, dict, dict]:
         w = self.world
         self._comms.after_step()
         self._last_step = res
         reward = -self.scenario.reward_scale * res.cost
         truncated = w.steps >= self.scenario.n_steps
-        obs, infos = self._observe()
+        obs = self._observe(invalid=True)
         agents = self.agents
         rewards = {ag: float(reward) for ag in agents}
         terms = {ag: False for ag in agents}
@@ -346,55 +308,26 @@ class HeatMonitoringEnv(ParallelEnv):
             self.agents = []
         if self.render_mode == "human":
             self.render()
-        return obs, rewards, terms, truncs, infos
+        return obs, rewards, terms, truncs
 
     # ------------------------------------------------------------------ views
-    def _observe(self) -> tuple[dict[str, NDArray[np.float32]], dict[str, AgentInfo]]:
+    def _observe(self, invalid: bool) -> dict[str, NDArray[np.float32]]:
+        """Every agent's observation; the step's infos (:attr:`_infos`, each made when
+        first read, :mod:`heatmon_env.info_lazy`) from the same instant."""
         w = self.world
         team = w.team
-        p, v, th = team.p, team.v, team.theta
         tfrac = min(w.t / self.scenario.duration, 1.0)
-        cp = w.control_points
         # every agent's observation in one gather, then clipped to the Box (and counted)
-        src = np.concatenate([p.ravel(), v.ravel(), np.cos(th), np.sin(th), [tfrac],
-                              w.poi_xy.ravel(), w.xi, cp.ravel(), [0.0],
+        src = np.concatenate([team.p.ravel(), team.v.ravel(), np.cos(team.theta),
+                              np.sin(team.theta), [tfrac], w.poi_xy.ravel(), w.xi,
+                              w.control_points.ravel(), [0.0],
                               w.poi_active if self._events else []])
         all_obs = self._comms.gather(src, self._obs_plus, self._obs_minus).astype(np.float32)
         all_obs = self._energy.observe(all_obs)
         empty = self._poi_cols[~w.poi_active].ravel() if self._events else None  # zeros
         self._obs_clips += clip_to_box(all_obs, self._obs_lo, self._obs_hi, empty)
-        active_ro = w.poi_active.copy()
-        active_ro.flags.writeable = False
-        obs, infos = {}, {}
-        safety = self._safety_info()
-        xi_ro = w.xi.copy()
-        xi_ro.flags.writeable = False
-        poi_ro = w.poi_xy.copy()
-        poi_ro.flags.writeable = False
-        cost = self._last_step.cost if self._last_step else 0.0
-        names = self.possible_agents
-        for ag in self.agents:
-            j = self._index[ag]
-            others = self._others_idx[j]
-            obs[ag] = all_obs[j]
-            infos[ag] = {
-                "t": w.t,
-                "position": p[j].copy(),
-                "velocity": v[j].copy(),
-                "theta": float(th[j]),
-                "xi": xi_ro,
-                "poi_xy": poi_ro,
-                "poi_active": active_ro,
-                "control_points": cp[j].copy(),
-                "others": {names[r]: {"position": p[r].copy(), "control_points": cp[r].copy()}
-                           for r in others},
-                "cost": cost,
-                "safety": safety,
-                "observation_clips": int(self._obs_clips[j]),
-            }
-        self._comms.update_infos(infos, self._index)
-        self._energy.update_infos(infos, self._index)
-        return obs, infos
+        self._infos = StepInfos(self, invalid)
+        return {ag: all_obs[self._index[ag]] for ag in self.agents}
 
     def _safety_info(self) -> SafetyInfo:
         return safety_info(self._last_step, self.world.safety.stats, self.n_agents,

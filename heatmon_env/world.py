@@ -9,8 +9,10 @@ integrates the heats (4)-(6) with classical RK4 at ``dt`` from the true position
 
 Speed: for teams of UAVs the whole period (references, trackers, the exact per-robot
 safety QP solutions, plants, heats) is one CasADi function evaluated in place on
-preallocated buffers (:class:`heatmon_env.robots.BufferedFunction`); a period in which
-some QP needs OSQP is redone step by step. Teams with UGVs run the physics steps in
+preallocated buffers (:class:`heatmon_env.robots.BufferedFunction`): interpreted by
+CasADi's virtual machine at first, compiled to C once the world has run a while
+(:class:`heatmon_env.period_compiled.PeriodCompiler`, ``backend``), with the same result
+to the last bit; a period in which some QP needs OSQP is redone step by step. Teams with UGVs run the physics steps in
 numpy and the heats in one such call. Both paths evaluate the same definitions of the
 UAV's equations (:func:`heatmon_env.robots.uav_tracking_law`, ``saturate``,
 ``double_integrator``) and agree to rounding (``tests/test_speed_paths.py``).
@@ -28,6 +30,7 @@ from .energy import Battery, period_hooks
 from .events import POISchedule
 from .heat import l_max_for_area
 from .period import build_heat_integrator, build_uav_period, build_uav_step, reference_weights
+from .period_compiled import JIT_AFTER, PeriodCompiler
 from .robots import BufferedFunction, Team
 from .safety import SafetyFilter
 from .safety.monitor import Monitor
@@ -61,9 +64,17 @@ class World:
     ----------
     scenario : Scenario
         A validated scenario.
+    backend : {"auto", "compiled", "vm"}
+        How the fused period of a team of UAVs is evaluated
+        (:class:`heatmon_env.period_compiled.PeriodCompiler`): ``"auto"`` compiled to C
+        after ``jit_after`` periods when a C compiler is there (cached), ``"compiled"``
+        from the first period, ``"vm"`` interpreted by CasADi always. Same results.
+    jit_after : int
+        Periods ``"auto"`` runs interpreted before it turns to the compiled period.
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, backend: str = "auto",
+                 jit_after: int = JIT_AFTER) -> None:
         self.scenario = scenario
         self.team = Team(scenario)
         self.safety = SafetyFilter(scenario, self.team)
@@ -80,6 +91,7 @@ class World:
         self.battery = Battery.of(scenario, self.team, self.safety)  # energy: step by step
         self._fused = self.team.ugv.size == 0 and self.battery is None
         self._period_fn: BufferedFunction | None = None
+        self._compiler = PeriodCompiler(self, backend if self._fused else "vm", jit_after)
         self._tail = np.zeros(9 * self.m)
         self._b0, self._b1, self._b2 = reference_weights(self.n_sub, self.dt, self.horizon)
         self._pos = np.zeros((2 * self.n_sub + 1, self.n, 2))
@@ -145,12 +157,25 @@ class World:
     @property
     def _period(self) -> BufferedFunction:
         """The fused period (:func:`build_uav_period`), built on first use."""
-        if self._period_fn is None:
-            self._period_fn = BufferedFunction(build_uav_period(
-                self.team, self.m, self.n_sub, self.dt, self.horizon,
-                self.safety if self.use_safety else None, self._heat.f, self.monitor))
+        fn = (self._compiler.first() if self._period_fn is None
+              else self._compiler.poll(self.steps))
+        if fn is None and self._period_fn is None:
+            fn = build_uav_period(self.team, self.m, self.n_sub, self.dt, self.horizon,
+                                  self.safety if self.use_safety else None, self._heat.f,
+                                  self.monitor)
+        if fn is not None:  # the first, or the compiled period taking over
+            self._period_fn = BufferedFunction(fn)
             self._period_fn.args[0][self.m + 18 * self.n:] = self._tail
         return self._period_fn
+
+    @property
+    def backend(self) -> str:
+        """What evaluates the fused period now: ``"compiled"``, ``"vm"`` or, for teams
+        with UGVs or batteries, ``"loop"`` (physics steps one by one)."""
+        if not self._fused:
+            return "loop"
+        f = self._period_fn
+        return "compiled" if f is not None and f.f.class_name() == "External" else "vm"
 
     @property
     def heat_params(self) -> dict[str, F]:

@@ -202,7 +202,7 @@ def test_env_options_are_keyword_only_and_overrides_explicit():
 def test_unknown_keyword_is_refused_naming_both_kinds():
     with pytest.raises(ScenarioError, match=r"render_mod: neither an env option \(render_mode,"
                                             r" action_mode, invalid_action, info_mode, max_cycles,"
-                                            r" overrides\) nor a"
+                                            r" overrides, backend\) nor a"
                                             r" scenario field"):
         heatmon_env.parallel_env("single_uav", render_mod="human")
     with pytest.raises(ScenarioError, match=r"colour: unknown key"):

@@ -48,11 +48,13 @@ def _close(name: str, got: np.ndarray, want: np.ndarray) -> None:
     assert err <= TOL, f"{name}: max |diff| = {err:.3g} > {TOL:g} from the pinned trajectory"
 
 
+@pytest.mark.parametrize("backend", ["vm", "compiled"])
 @pytest.mark.parametrize("config", pins_script.PINNED)
-def test_world_replay_equals_the_pins(pins, config):
-    """The NMPC's stored curves through the world alone (no policy in the loop)."""
+def test_world_replay_equals_the_pins(pins, config, backend):
+    """The NMPC's stored curves through the world alone (no policy in the loop), its
+    period interpreted and compiled (teams with UGVs or batteries: step by step, both)."""
     cps = pins[f"{config}/{pins_script.REPLAYED}/cp"]
-    env = parallel_env(config, info_mode="structured")
+    env = parallel_env(config, info_mode="structured", backend=backend)
     env.reset(seed=pins_script.SEED)
     w = env.world
     p = [w.team.p.copy()]
@@ -61,6 +63,7 @@ def test_world_replay_equals_the_pins(pins, config):
         w.step(cp)
         p.append(w.team.p.copy())
         xi.append(w.xi.copy())
+    assert w.backend == ("loop" if not w._fused else backend)
     _close(f"{config} replay positions", np.array(p), pins[f"{config}/nmpc/p"])
     _close(f"{config} replay heats", np.array(xi), pins[f"{config}/nmpc/xi"])
 

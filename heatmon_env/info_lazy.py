@@ -1,0 +1,230 @@
+"""``infos`` that cost nothing unless read.
+
+A step's ``infos[agent]`` is a :class:`LazyInfo`: a ``dict`` whose entries are made on
+the first read of any of them (indexing, iteration, ``len``, ``in``, ``==``, copying,
+pickling), from a snapshot of the world taken when the step ended, so an info read later
+(after further steps) still holds its own step's values. The snapshot is a few small array
+copies; the dicts of :class:`heatmon_env.info.AgentInfo` (and their array view,
+:mod:`heatmon_env.info_arrays`) are built once per step for all agents together, and only
+when some agent's info is read. A copy (``dict(info)``, ``copy.copy``, ``pickle``) is a
+plain ``dict``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any
+
+__all__ = ["LazyInfo"]
+
+
+class LazyInfo(dict):
+    """A ``dict`` filled by ``make()`` on its first use.
+
+    Parameters
+    ----------
+    make : callable
+        Returns the entries (a mapping); called at most once.
+    """
+
+    __slots__ = ("_make",)
+
+    def __init__(self, make: Callable[[], dict[str, Any]]) -> None:
+        super().__init__()
+        self._make: Callable[[], dict[str, Any]] | None = make
+
+    def _fill(self) -> None:
+        make = self._make
+        if make is not None:
+            self._make = None
+            dict.update(self, make())
+
+    @property
+    def is_built(self) -> bool:
+        """True once the entries have been made."""
+        return self._make is None
+
+    # every read or write of the mapping fills it first
+    def __getitem__(self, key: Any) -> Any:
+        self._fill()
+        return dict.__getitem__(self, key)
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        self._fill()
+        dict.__setitem__(self, key, value)
+
+    def __delitem__(self, key: Any) -> None:
+        self._fill()
+        dict.__delitem__(self, key)
+
+    def __contains__(self, key: object) -> bool:
+        self._fill()
+        return dict.__contains__(self, key)
+
+    def __iter__(self) -> Iterator[Any]:
+        self._fill()
+        return dict.__iter__(self)
+
+    def __reversed__(self) -> Iterator[Any]:
+        self._fill()
+        return dict.__reversed__(self)
+
+    def __len__(self) -> int:
+        self._fill()
+        return dict.__len__(self)
+
+    def __eq__(self, other: object) -> bool:
+        self._fill()
+        if isinstance(other, LazyInfo):
+            other._fill()
+        return dict.__eq__(self, other)
+
+    def __ne__(self, other: object) -> bool:
+        return not self.__eq__(other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        self._fill()
+        return dict.__repr__(self)
+
+    def __or__(self, other: Any) -> dict:
+        return dict(self.items()) | other
+
+    def __ror__(self, other: Any) -> dict:
+        return other | dict(self.items())
+
+    def __ior__(self, other: Any):
+        self.update(other)
+        return self
+
+    def __reduce__(self) -> tuple:  # pickle and copy: a plain dict of the entries
+        return (dict, (dict(self.items()),))
+
+    def keys(self):
+        self._fill()
+        return dict.keys(self)
+
+    def values(self):
+        self._fill()
+        return dict.values(self)
+
+    def items(self):
+        self._fill()
+        return dict.items(self)
+
+    def get(self, key: Any, default: Any = None) -> Any:
+        self._fill()
+        return dict.get(self, key, default)
+
+    def copy(self) -> dict:
+        return dict(self.items())
+
+    def pop(self, *args: Any) -> Any:
+        self._fill()
+        return dict.pop(self, *args)
+
+    def popitem(self) -> tuple:
+        self._fill()
+        return dict.popitem(self)
+
+    def setdefault(self, key: Any, default: Any = None) -> Any:
+        self._fill()
+        return dict.setdefault(self, key, default)
+
+    def update(self, *args: Any, **kwargs: Any) -> None:
+        self._fill()
+        dict.update(self, *args, **kwargs)
+
+    def clear(self) -> None:
+        self._make = None
+        dict.clear(self)
+
+
+class StepInfos:
+    """One step's ``infos`` of :class:`heatmon_env.parallel.HeatMonitoringEnv`, made on
+    first read from the snapshot taken at the step's end.
+
+    Parameters
+    ----------
+    env : HeatMonitoringEnv
+        Read now (the snapshot); its ``_comms`` and ``_energy`` views are asked only when
+        they keep no state of their own (else the infos are made at once).
+    invalid : bool
+        Whether the infos carry ``invalid_actions`` (every ``step``; not ``reset``).
+    """
+
+    def __init__(self, env: Any, invalid: bool) -> None:
+        w = env.world
+        team = w.team
+        self._env = env
+        self._agents = list(env.agents)
+        self._snap = (w.t, w.steps, team.p.copy(), team.v.copy(), team.theta.copy(),
+                      _frozen(w.xi), _frozen(w.poi_xy), _frozen(w.poi_active),
+                      w.control_points.copy(), env._last_step, env._obs_clips.copy(),
+                      env._invalid_actions.copy() if invalid else None,
+                      env._safety_info())
+        self._structured: dict[str, dict] | None = None
+        self._arrays: dict[str, dict] | None = None
+        # views with a state of their own (the network, the batteries) are read now
+        self.lazy = not env._comms.active and not hasattr(env._energy, "battery")
+        if not self.lazy:
+            self.structured()
+
+    def structured(self) -> dict[str, dict]:
+        """The :class:`heatmon_env.info.AgentInfo` of every agent (built once)."""
+        if self._structured is None:
+            self._structured = self._build()
+        return self._structured
+
+    def arrays(self) -> dict[str, dict]:
+        """The :class:`heatmon_env.info_arrays.AgentArrayInfo` of every agent (built once)."""
+        if self._arrays is None:
+            self._arrays = self._env._array_infos(self.structured())
+        return self._arrays
+
+    def public(self, mode: str) -> dict[str, dict]:
+        """``infos`` as ``step`` returns them in ``info_mode`` ``mode``."""
+        view = self.structured if mode == "structured" else self.arrays
+        if not self.lazy:
+            return view()
+        return {ag: LazyInfo(lambda ag=ag: view()[ag]) for ag in self._agents}
+
+    def _build(self) -> dict[str, dict]:
+        env = self._env
+        (t, steps, p, v, th, xi, poi, active, cp, last, clips, invalid,
+         safety) = self._snap
+        cost = last.cost if last else 0.0
+        names = env.possible_agents
+        index = env._index
+        infos: dict[str, dict] = {}
+        for ag in self._agents:
+            j = index[ag]
+            infos[ag] = {
+                "t": t,
+                "position": p[j].copy(),
+                "velocity": v[j].copy(),
+                "theta": float(th[j]),
+                "xi": xi,
+                "poi_xy": poi,
+                "poi_active": active,
+                "control_points": cp[j].copy(),
+                "others": {names[r]: {"position": p[r].copy(), "control_points": cp[r].copy()}
+                           for r in env._others_idx[j]},
+                "cost": cost,
+                "safety": safety,
+                "observation_clips": int(clips[j]),
+            }
+        env._comms.update_infos(infos, index, steps=steps)
+        env._energy.update_infos(infos, index)
+        if invalid is not None:
+            for ag, info in infos.items():
+                info["invalid_actions"] = int(invalid[index[ag]])
+        return infos
+
+
+def _frozen(a: Any) -> Any:
+    """A read-only copy."""
+    out = a.copy()
+    out.flags.writeable = False
+    return out
