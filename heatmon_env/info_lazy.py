@@ -8,6 +8,10 @@ copies; the dicts of :class:`heatmon_env.info.AgentInfo` (and their array view,
 :mod:`heatmon_env.info_arrays`) are built once per step for all agents together, and only
 when some agent's info is read. A copy (``dict(info)``, ``copy.copy``, ``pickle``) is a
 plain ``dict``.
+
+Until it is filled the dict holds one placeholder entry, so that C code which reads a
+dict's size before asking its ``items()`` (the ``json`` encoder does) sees a non-empty
+mapping and asks; every Python-level read fills it first and never sees the placeholder.
 """
 
 from __future__ import annotations
@@ -16,6 +20,9 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 __all__ = ["LazyInfo"]
+
+#: the placeholder key of an unfilled info (removed by the fill)
+_PENDING = "__heatmon_info_pending__"
 
 
 class LazyInfo(dict):
@@ -32,11 +39,13 @@ class LazyInfo(dict):
     def __init__(self, make: Callable[[], dict[str, Any]]) -> None:
         super().__init__()
         self._make: Callable[[], dict[str, Any]] | None = make
+        dict.__setitem__(self, _PENDING, None)
 
     def _fill(self) -> None:
         make = self._make
         if make is not None:
             self._make = None
+            dict.__delitem__(self, _PENDING)
             dict.update(self, make())
 
     @property

@@ -121,3 +121,18 @@ def test_auto_turns_compiled_after_jit_after_periods_with_the_same_result(monkey
     np.testing.assert_array_equal(w.team.p, ref.team.p)
     np.testing.assert_array_equal(w.xi, ref.xi)
     assert w._compiler.fallback is None
+
+
+def test_json_of_an_unread_info_is_its_entries_not_empty():
+    import json
+
+    env = parallel_env("single_uav")
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+    info = infos[env.agents[0]]
+    assert isinstance(info, LazyInfo) and not info.is_built
+    text = json.dumps(info, default=str)
+    assert info.is_built
+    decoded = json.loads(text)
+    assert decoded["t"] == str(info["t"]) and "__heatmon_info_pending__" not in decoded
+    assert set(decoded) == set(info)
