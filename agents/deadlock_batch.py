@@ -1,0 +1,97 @@
+"""The stall detection of :mod:`agents.deadlock` for many robots sampled at the same times.
+
+:class:`BatchStallDetector` is :class:`agents.deadlock.StallDetector` for an array of
+robots (the agents of the copies of a batched env), which all sample at the same times:
+the same samples give the same detections. Only the detection is batched; a policy in
+``escape`` mode changes what its controller sees, per robot, and runs unbatched
+(:func:`batchable`).
+"""
+
+from __future__ import annotations
+
+import bisect
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .deadlock import DeadlockConfig, DeadlockStats
+
+__all__ = ["BatchStallDetector", "batchable"]
+
+F = NDArray[np.float64]
+
+
+def batchable(config: DeadlockConfig) -> bool:
+    """Whether a policy with this deadlock setting can act batched (off or detect only)."""
+    return config.mode in ("off", "detect")
+
+
+class BatchStallDetector:
+    """Stalls of ``shape`` robots sampled at common times (as ``StallDetector``).
+
+    A robot's history is the run of samples since its last clear (a fast or idle sample,
+    or a detection); since the times are shared, the start of its window is the later of
+    its run's first sample and the last common sample at or before ``t - window``
+    (``StallDetector`` keeps exactly that one sample at the head of its deque).
+
+    Parameters
+    ----------
+    config : DeadlockConfig
+    shape : tuple of int
+        The robots' array shape, e.g. ``(B, N)``.
+    """
+
+    def __init__(self, config: DeadlockConfig, shape: tuple[int, ...]) -> None:
+        self.config = config
+        self.speed, self.window = float(config.speed), float(config.window)
+        self.min_rise = float(config.min_rise)
+        self.intent_speed = float(config.intent_speed) if config.require_intent else -1.0
+        self.shape = tuple(shape)
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode of every robot."""
+        self._t: list[float] = []
+        self._cost: list[F] = []
+        self._start = np.full(self.shape, -1, np.int64)  # first sample of the run; -1: none
+        self.detections = np.zeros(self.shape, np.int64)
+
+    def update(self, t: float, speed: F, cost: F, intent: F) -> NDArray[np.bool_]:
+        """One common sample: planar speeds, heat costs and intended speeds, ``shape`` each;
+        True where a stall is detected at ``t`` (counted)."""
+        if self.config.mode == "off":
+            return np.zeros(self.shape, bool)
+        k = len(self._t)
+        t = float(t)
+        self._t.append(t)
+        self._cost.append(np.asarray(cost, float))
+        slow = (speed < self.speed) & (intent > self.intent_speed)
+        start = self._start
+        start[~slow] = -1
+        start[slow & (start < 0)] = k
+        j = bisect.bisect_right(self._t, t - self.window + 1e-9) - 1  # last sample <= t - W
+        head = np.maximum(start, j)
+        costs = np.stack(self._cost)  # (k + 1, *shape)
+        t_head = np.asarray(self._t)[head]
+        c_head = np.take_along_axis(costs, head[None], axis=0)[0]
+        hit = slow & ~(t - t_head < self.window - 1e-9) & (cost > c_head * (1 + self.min_rise))
+        self.detections += hit
+        start[hit] = -1
+        self._trim()
+        return hit
+
+    def _trim(self) -> None:
+        """Drop the samples no window can start at any more (bounded memory)."""
+        live = self._start[self._start >= 0]
+        j = bisect.bisect_right(self._t, self._t[-1] - self.window + 1e-9) - 1
+        keep = min(int(live.min()) if live.size else len(self._t) - 1, max(j, 0))
+        if keep > 0:
+            del self._t[:keep]
+            del self._cost[:keep]
+            self._start[self._start >= 0] -= keep
+
+    def stats(self, index: tuple[int, ...]) -> dict[str, Any]:
+        """``DeadlockStats.as_dict()`` of one robot (detect mode: no escapes)."""
+        return DeadlockStats(mode=self.config.mode,
+                             detections=int(self.detections[index])).as_dict()
