@@ -15,7 +15,7 @@ import pytest
 
 from agents.base import SolverStats
 from heatmon import campaign as cp
-from heatmon.campaign.runner import _solver_stats
+from heatmon.campaign.values import _solver_stats
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "heatmon_env" / "configs"  # the packaged configs

@@ -360,8 +360,8 @@ def claims_table(df: pd.DataFrame, anova: pd.DataFrame, effects: pd.DataFrame,
               m_levels=sorted(df["M"].unique().tolist()), alpha=alpha)
     lo, rest = d.m_levels[0], d.m_levels[1:]
     big = [m for m in d.m_levels if m != lo]
-    same = lambda n, p_, ph: ph >= alpha  # noqa: E731
-    nmpc_lower = lambda n, p_, ph: ph < alpha and n < p_  # noqa: E731
+    same = lambda n, p_, ph: ph >= alpha
+    nmpc_lower = lambda n, p_, ph: ph < alpha and n < p_
     rows: list[Row] = []
     rows += _ks_claim(d)
     rows += _interaction_claims(d)
@@ -410,8 +410,8 @@ def claims_summary(claims: pd.DataFrame) -> str:
     if claims is None or claims.empty:
         return "Claims: no NMPC / PTF comparison over two M levels or more in these results."
     h = claims["holds"]
-    yes = int((h == True).sum())  # noqa: E712
-    no_ids = list(claims.loc[h == False, "id"])  # noqa: E712
+    yes = int((h == True).sum())
+    no_ids = list(claims.loc[h == False, "id"])
     undecided = int(h.isna().sum())
     text = f"Claims of Sec. VII and the abstract: {yes} of {len(claims)} hold, {len(no_ids)} do not"
     if undecided:

@@ -17,84 +17,29 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from agents.base import SolverStats
 from heatmon_env.atomic import replacing, write_text
 
-from ._common import FORMAT_VERSION, METRICS, CampaignError, inside, json_default
+from ._common import FORMAT_VERSION, CampaignError, inside, json_default
 from .design import CampaignDesign, check_hooks
 from .executors import Executor, make_executor
 from .lock import FolderLock
 from .report import analyze
 from .store import ResultStore, read_design_doc
-from .tasks import SAFETY_KINDS, CampaignTask, RunResult, build_tasks
+from .tasks import CampaignTask, RunResult, build_tasks
+from .values import result_values
 
 __all__ = ["CampaignSummary", "prepare_out", "run_campaign", "run_one"]
 
 log = logging.getLogger(__name__)
 
+#: Runs of one controller and M run together as the copies of one batched env, at most this
+#: many (:mod:`heatmon.campaign.batched`).
+DEFAULT_BATCH = 10
+
 
 def _resolve(target: str) -> Callable:
     module, _, name = target.partition(":")
     return getattr(importlib.import_module(module), name)
-
-
-def _solver_stats(policy_stats: Mapping[str, SolverStats]) -> dict[str, Any]:
-    """Mean/median/max solve wall time [s], solve and failure counts over all agents of a run.
-
-    Reads the typed :class:`agents.base.SolverStats` of each agent: ``solve_time`` only (the
-    CPU times are a separate list and never mixed in), ``solves`` as the count. Scalars of
-    each agent's stats and of its ``extra`` go to ``stats_json``, with the means of its
-    per-solve lists (``AGENT.solve_cpu_time_mean``, ``AGENT.iterations_mean``).
-    """
-    times = np.asarray([t for st in policy_stats.values() for t in st.solve_time], float)
-    times = times[np.isfinite(times)]
-    solves = sum(st.solves for st in policy_stats.values())
-    scalars: dict[str, Any] = {}
-    for agent, st in policy_stats.items():
-        for key, val in {**st.as_dict(), **st.extra}.items():
-            if isinstance(val, (bool, int, float, str)) or val is None:
-                scalars[f"{agent}.{key}"] = val
-        for key in ("solve_cpu_time", "iterations"):
-            vals = np.asarray(getattr(st, key), float)
-            if vals.size:
-                scalars[f"{agent}.{key}_mean"] = float(vals.mean())
-    return {
-        "solve_time_mean": float(times.mean()) if times.size else None,
-        "solve_time_median": float(np.median(times)) if times.size else None,
-        "solve_time_max": float(times.max()) if times.size else None,
-        "solve_count": int(solves),
-        "solver_failures": sum(st.failures for st in policy_stats.values()) if solves else None,
-        "stats_json": json.dumps(scalars, default=json_default, sort_keys=True),
-    }
-
-
-def _safety_values(traj: Any) -> dict[str, Any]:
-    """The safe-set columns of a run from the trajectory's typed measurements.
-
-    ``Trajectory.violations`` (kind -> violations per period) and
-    ``Trajectory.min_distance`` (kind -> smallest true distance per period [m]), measured
-    from the states whatever the QP reported. A trajectory without them (a custom
-    simulator) leaves every column None: not measured, which is not "no violation".
-    """
-    violations = getattr(traj, "violations", None)
-    min_distance = getattr(traj, "min_distance", None)
-    if not isinstance(violations, Mapping) or not isinstance(min_distance, Mapping):
-        return {}
-    values: dict[str, Any] = {"safety_violations": 0}
-    for kind, per_period in violations.items():
-        n = int(np.sum(np.asarray(per_period, np.int64)))
-        values["safety_violations"] += n
-        if kind in SAFETY_KINDS:
-            values[f"violations_{kind}"] = n
-        else:  # counted in the total; a kind this release has no column for
-            log.warning("safe-set violations of unknown kind %r: %d (in the total only)",
-                        kind, n)
-    for kind, per_period in min_distance.items():
-        d = np.asarray(per_period, float)
-        d = d[np.isfinite(d)]
-        if kind in SAFETY_KINDS and d.size:
-            values[f"min_distance_{kind}"] = float(d.min())
-    return values
 
 
 def _save_trajectory(traj: Any, path: Path) -> None:
@@ -105,21 +50,6 @@ def _save_trajectory(traj: Any, path: Path) -> None:
         np.savez_compressed(tmp, t=np.asarray(traj.t, float), p=np.asarray(traj.p, float),
                             v=np.asarray(traj.v, float), xi=np.asarray(traj.xi, float),
                             poi_xy=np.asarray(traj.poi_xy, float))
-
-
-def _lifetime_metrics(traj: Any, task: CampaignTask) -> Any:
-    """Metrics of a run whose POIs came and went (:mod:`heatmon_env.metrics_events`)."""
-    from heatmon_env.events import identity_view
-    from heatmon_env.metrics_events import compute_lifetime_metrics
-
-    from .trust import DEFAULT_METRICS
-
-    if task.metrics != DEFAULT_METRICS:
-        raise ValueError(f"metrics: {task.metrics} cannot count POIs over their lifetimes;"
-                         f" scenarios with POI events use {DEFAULT_METRICS}'s lifetime form")
-    xy, alive = identity_view(traj.poi_track, traj.poi_id)
-    return compute_lifetime_metrics(traj.t, traj.p[..., :2], traj.v[..., :2], xy, alive,
-                                    task.radius)
 
 
 def run_one(task: CampaignTask | Mapping[str, Any]) -> RunResult:
@@ -157,27 +87,7 @@ def run_one(task: CampaignTask | Mapping[str, Any]) -> RunResult:
             if getattr(traj, "error", None) is None:  # Ctrl-C: stop, this run is no result
                 raise KeyboardInterrupt
             raise RuntimeError(f"run stopped before the end: {traj.error}")
-        p = np.asarray(traj.p, float)
-        v = np.asarray(traj.v, float)
-        if np.asarray(getattr(traj, "poi_id", ())).size:  # POI events: each POI's lifetime
-            metrics = _lifetime_metrics(traj, task)
-        else:
-            metrics = compute_metrics(np.asarray(traj.t, float), p[..., :2], v[..., :2],
-                                      np.asarray(traj.poi_xy, float), task.radius)
-        values: dict[str, Any] = {k: float(getattr(metrics, k)) for k in METRICS}
-        values.update(_solver_stats(getattr(traj, "policy_stats", None) or {}))
-        inter = np.asarray(getattr(traj, "interventions", np.zeros((0, 1))), float)
-        qpf = np.asarray(getattr(traj, "qp_failures", np.zeros(0)), float)
-        speed = np.linalg.norm(v[..., :2], axis=-1)
-        values.update(
-            safety_interventions=int(inter.sum()) if inter.size else 0,
-            safety_intervention_rate=float(np.mean(inter > 0)) if inter.size else 0.0,
-            qp_failures=int(qpf.sum()) if qpf.size else 0,
-            v_xy_peak=float(speed.max()) if speed.size else None,
-            cost=float(np.sum(np.asarray(getattr(traj, "cost", [0.0]), float))),
-            sim_wall_time=float(getattr(traj, "wall_time", np.nan)),
-        )
-        values.update(_safety_values(traj))
+        values = result_values(traj, task, compute_metrics)
         if task.trajectory_path:
             _save_trajectory(traj, Path(task.trajectory_path))
         for k, val in values.items():
@@ -264,6 +174,7 @@ def run_campaign(
     analyze_at_end: bool = True,
     allowed_hooks: Iterable[str] = (),
     stop: Callable[[], bool] | None = None,
+    batch: int = DEFAULT_BATCH,
 ) -> CampaignSummary:
     """Run (or resume) a campaign into ``out``.
 
@@ -295,6 +206,11 @@ def run_campaign(
         Asked after each result is stored; when it returns True the campaign stops as on
         Ctrl-C (KeyboardInterrupt). The CLI passes its Ctrl-C flag: a KeyboardInterrupt
         raised inside a native solver may be swallowed, a flag is not.
+    batch : int
+        Runs of one controller and M run together, at most this many, as the copies of
+        one batched env (:mod:`heatmon.campaign.batched`; the same rows as one by one);
+        1 runs every run by itself. A group is one task of the executor: a killed
+        campaign loses the groups in flight.
 
     Raises
     ------
@@ -311,13 +227,27 @@ def run_campaign(
         return _run_locked(design, out, workers=workers, scheduler=scheduler,
                            dask_local=dask_local, executor=executor, force=force,
                            keep_trajectories=keep_trajectories, progress=progress,
-                           analyze_at_end=analyze_at_end, stop=stop)
+                           analyze_at_end=analyze_at_end, stop=stop, batch=batch)
+
+
+def _store_row(store: ResultStore, row: RunResult | None, counts: dict[str, int]) -> None:
+    """Store one finished run (None: lost) and count it; warn of a run that left the safe set."""
+    if row is None:
+        return
+    store.append(row)
+    counts["done"] += 1
+    counts["errors"] += int(row.error is not None)
+    if row.safety_violations:
+        counts["unsafe"] += 1
+        if counts["unsafe"] <= 5:
+            log.warning("run %s left the safe set: %d violations", row.run_id,
+                        row.safety_violations)
 
 
 def _run_locked(design: CampaignDesign, out: Path, *, workers: int, scheduler: str | None,
                 dask_local: int | None, executor: Executor | None, force: bool,
                 keep_trajectories: bool, progress: bool, analyze_at_end: bool,
-                stop: Callable[[], bool] | None) -> CampaignSummary:
+                stop: Callable[[], bool] | None, batch: int) -> CampaignSummary:
     """:func:`run_campaign` inside the folder's lock."""
     # trajectories are written by the workers: an absolute path means the same folder
     # whatever their working directory (on a cluster: the same shared filesystem path)
@@ -339,7 +269,8 @@ def _run_locked(design: CampaignDesign, out: Path, *, workers: int, scheduler: s
     finished = store.finished()
     todo = [t for t in tasks if finished.get(t.run_id) != t.task_hash]
     skipped = len(tasks) - len(todo)
-    errors = lost = done = unsafe = 0
+    lost = 0
+    counts = {"done": 0, "errors": 0, "unsafe": 0}
     t0 = time.perf_counter()
     own = executor is None
     ex: Executor | None = executor
@@ -355,29 +286,29 @@ def _run_locked(design: CampaignDesign, out: Path, *, workers: int, scheduler: s
                        unit="run", smoothing=0.05, dynamic_ncols=True)
         # every task is queued at once; each result is stored the moment it arrives, so a
         # killed campaign loses only the runs in flight (queued ones were never started)
-        for t in todo:
-            futures[ex.submit(run_one, t)] = t
+        from .batched import group_tasks, run_batch
+
+        for group in group_tasks(todo, batch):
+            if len(group) == 1:
+                futures[ex.submit(run_one, group[0])] = group
+            else:
+                futures[ex.submit(run_batch, group)] = group
         for fut in ex.as_completed(list(futures)):
+            group = futures[fut]
             try:
-                row: RunResult | None = fut.result()
+                got = fut.result()
+                rows: list[RunResult | None] = got if isinstance(got, list) else [got]
             except Exception as err:  # noqa: BLE001 - worker died / task lost: not stored
-                lost += 1
+                lost += len(group)
                 if lost <= 5:
                     log.warning("run %s lost (%s: %s); rerun to retry it",
-                                futures[fut].run_id, type(err).__name__, err)
-                row = None
-            if row is not None:
-                store.append(row)
-                done += 1
-                errors += int(row.error is not None)
-                if row.safety_violations:
-                    unsafe += 1
-                    if unsafe <= 5:
-                        log.warning("run %s left the safe set: %d violations", row.run_id,
-                                    row.safety_violations)
+                                ", ".join(t.run_id for t in group), type(err).__name__, err)
+                rows = [None] * len(group)
+            for row in rows:
+                _store_row(store, row, counts)
             if bar is not None:
-                bar.update(1)
-                bar.set_postfix(errors=errors, lost=lost, refresh=False)
+                bar.update(len(group))
+                bar.set_postfix(errors=counts["errors"], lost=lost, refresh=False)
             if stop is not None and stop():
                 raise KeyboardInterrupt
     except BaseException as err:
@@ -396,6 +327,7 @@ def _run_locked(design: CampaignDesign, out: Path, *, workers: int, scheduler: s
             ex.close()
         store.close()
     wall = time.perf_counter() - t0
+    done, errors, unsafe = counts["done"], counts["errors"], counts["unsafe"]
     summary = CampaignSummary(
         total=len(tasks), skipped=skipped, done=done, errors=errors, lost=lost,
         violations=unsafe,

@@ -1,0 +1,86 @@
+"""Campaign runs as the copies of a batched env give the per-run rows (heatmon/campaign/batched.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import heatmon.campaign as cp
+from heatmon.campaign.batched import batch_key, group_tasks, run_batch
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+# every column that is not a time, a place or an error
+EQUAL = ["T_f", "T_n", "T_o", "V", "A", "solve_count", "solver_failures",
+         "safety_interventions", "safety_intervention_rate", "qp_failures",
+         "safety_violations", "violations_collision", "violations_boundary",
+         "violations_no_fly", "min_distance_collision", "min_distance_boundary",
+         "min_distance_no_fly", "v_xy_peak", "cost"]
+
+
+def _design(**kw) -> cp.CampaignDesign:
+    d = {"name": "batched", "scenario": str(CONFIGS / "campaign_scenario.yaml"),
+         "controllers": ["nmpc", {"name": "ptf", "policy": "ptf",
+                                  "kwargs": {"k": 100, "beta": 2.0885475648548275}},
+                         {"name": "hover", "policy": "hover"}],
+         "M": [3, 5], "replicates": 3, "duration": 2.0, "base_seed": 7}
+    d.update(kw)
+    return cp.load_design(d)
+
+
+def _stats_without_times(row: cp.RunResult) -> dict:
+    return {k: v for k, v in row.stats.items() if "time" not in k}
+
+
+def test_batched_rows_equal_per_run_rows():
+    tasks = cp.build_tasks(_design())
+    groups = group_tasks(tasks, 2)
+    assert [len(g) for g in groups] == [2] * 6 + [1] * 6  # 3 replicates: 2 + 1 per cell
+    assert all(len({batch_key(t) for t in g}) == 1 for g in groups)
+    batched = {r.run_id: r for g in groups for r in run_batch(g)}
+    for task in tasks:
+        one, many = cp.run_one(task), batched[task.run_id]
+        assert one.error is None and many.error is None, (one.error, many.error)
+        for col in EQUAL:
+            a, b = getattr(one, col), getattr(many, col)
+            if a is None or b is None:
+                assert a is b, (task.run_id, col)
+            else:
+                assert b == pytest.approx(a, rel=1e-9, abs=1e-9), (task.run_id, col, a, b)
+        assert _stats_without_times(many) == _stats_without_times(one), task.run_id
+        assert many.cpu_time > 0 and many.wall_time > 0
+
+
+def test_tasks_the_batch_cannot_take_run_alone(tmp_path):
+    design = _design(controllers=["ptf", {"name": "esc", "policy": "ptf",
+                                          "kwargs": {"deadlock": True}}], M=[3])
+    tasks = cp.build_tasks(design, tmp_path, keep_trajectories=True)
+    assert {batch_key(t) for t in tasks} == {None}  # kept trajectories: the per-run file
+    tasks = cp.build_tasks(design)
+    esc = [t for t in tasks if t.controller == "esc"]
+    rows = run_batch(esc)  # the batched PTF refuses the escape: each run by itself
+    assert [r.run_id for r in rows] == [t.run_id for t in esc]
+    for row, task in zip(rows, esc):
+        assert row.error is None
+        assert row.T_o == pytest.approx(cp.run_one(task).T_o, rel=1e-12)
+
+
+def test_campaign_batched_store_equals_per_run_store(tmp_path):
+    design = _design(controllers=["ptf", {"name": "hover", "policy": "hover"}],
+                     replicates=4, duration=1.5)
+    one = cp.run_campaign(design, tmp_path / "one", workers=0, progress=False,
+                          analyze_at_end=False, batch=1)
+    many = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
+                           analyze_at_end=False, batch=3)
+    assert one["complete"] and many["complete"] and many["done"] == one["done"] == 16
+    a = cp.load_results(tmp_path / "one").set_index("run_id").sort_index()
+    b = cp.load_results(tmp_path / "many").set_index("run_id").sort_index()
+    assert list(a.index) == list(b.index)
+    np.testing.assert_allclose(b[list(cp.METRICS)].to_numpy(float),
+                               a[list(cp.METRICS)].to_numpy(float), rtol=1e-9, atol=1e-9)
+    # a rerun finds every run stored: nothing to do
+    again = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
+                            analyze_at_end=False, batch=3)
+    assert again["skipped"] == 16 and again["done"] == 0
