@@ -52,44 +52,42 @@ class BatchStallDetector:
 
     def reset(self) -> None:
         """A new episode of every robot."""
-        self._t: list[float] = []
-        self._cost: list[F] = []
+        self._t: list[float] = []  # the common sample times since the oldest one kept
+        self._cost = np.zeros((64, int(np.prod(self.shape, dtype=int))))  # their costs
         self._start = np.full(self.shape, -1, np.int64)  # first sample of the run; -1: none
         self.detections = np.zeros(self.shape, np.int64)
+        self._flat = np.arange(self._cost.shape[1])
 
     def update(self, t: float, speed: F, cost: F, intent: F) -> NDArray[np.bool_]:
         """One common sample: planar speeds, heat costs and intended speeds, ``shape`` each;
         True where a stall is detected at ``t`` (counted)."""
         if self.config.mode == "off":
             return np.zeros(self.shape, bool)
-        k = len(self._t)
         t = float(t)
+        j = bisect.bisect_right(self._t, t - self.window + 1e-9) - 1  # last sample <= t - W
+        if j > 0:  # no window starts before sample j any more: drop the older ones
+            del self._t[:j]
+            n = len(self._t)
+            self._cost[:n] = self._cost[j:j + n]
+            live = self._start >= 0  # a run older than sample j has its window start at j
+            self._start[live] = np.maximum(self._start[live], j) - j
+            j = 0
+        k = len(self._t)
+        if k == self._cost.shape[0]:
+            self._cost = np.concatenate([self._cost, np.zeros_like(self._cost)])
         self._t.append(t)
-        self._cost.append(np.asarray(cost, float))
+        self._cost[k] = np.ravel(cost)
         slow = (speed < self.speed) & (intent > self.intent_speed)
         start = self._start
         start[~slow] = -1
         start[slow & (start < 0)] = k
-        j = bisect.bisect_right(self._t, t - self.window + 1e-9) - 1  # last sample <= t - W
-        head = np.maximum(start, j)
-        costs = np.stack(self._cost)  # (k + 1, *shape)
+        head = np.maximum(start, j)  # StallDetector's deque head: the window's start
         t_head = np.asarray(self._t)[head]
-        c_head = np.take_along_axis(costs, head[None], axis=0)[0]
+        c_head = self._cost[head.ravel(), self._flat].reshape(self.shape)
         hit = slow & ~(t - t_head < self.window - 1e-9) & (cost > c_head * (1 + self.min_rise))
         self.detections += hit
         start[hit] = -1
-        self._trim()
         return hit
-
-    def _trim(self) -> None:
-        """Drop the samples no window can start at any more (bounded memory)."""
-        live = self._start[self._start >= 0]
-        j = bisect.bisect_right(self._t, self._t[-1] - self.window + 1e-9) - 1
-        keep = min(int(live.min()) if live.size else len(self._t) - 1, max(j, 0))
-        if keep > 0:
-            del self._t[:keep]
-            del self._cost[:keep]
-            self._start[self._start >= 0] -= keep
 
     def stats(self, index: tuple[int, ...]) -> dict[str, Any]:
         """``DeadlockStats.as_dict()`` of one robot (detect mode: no escapes)."""

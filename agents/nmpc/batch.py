@@ -30,7 +30,7 @@ from .calls import BufferedCall
 from .policy import NMPCPolicy
 from .rti import QP_OK
 from .solvers import ACCEPTED_STATUSES
-from .warm_start import MULTISTART_PERIOD, _free, best_candidate, candidates
+from .warm_start import MULTISTART_PERIOD, best_candidate, candidates
 
 if TYPE_CHECKING:  # pragma: no cover
     from heatmon_env.vector import BatchHeatMonitoringEnv
