@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..campaign import analyze, inside, load_design, run_campaign
+from ..campaign.runner import DEFAULT_BATCH
 from .common import check_number
 from .interrupts import StopOnSigint, exit_code
 
@@ -26,6 +27,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     # (--replicates and --duration are the design's: load_design names them)
     check_number("--workers", args.workers, ge=0)
     check_number("--dask-local", args.dask_local, ge=1)
+    check_number("--batch", args.batch, ge=1)
     design = load_design(args.config, replicates=args.replicates, duration=args.duration,
                          allowed_hooks=args.allow_hook)
     out = args.out or str(inside("results", Path("results", design.name), "output folder"))
@@ -42,7 +44,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
                                    force=args.force, keep_trajectories=args.keep_trajectories,
                                    progress=not args.no_progress,
                                    analyze_at_end=not args.no_analyze,
-                                   allowed_hooks=args.allow_hook, stop=stop)
+                                   allowed_hooks=args.allow_hook, stop=stop,
+                                   batch=args.batch)
     except KeyboardInterrupt as err:
         return _interrupted(out, stop, err)
     print(f"[campaign] {summary['done']} runs done ({summary['errors']} errored,"
@@ -117,6 +120,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="trust MODULE (or MODULE:FUNCTION) as the design's simulate: or"
                    " metrics: hook; without it only heatmon.rollout:simulate and"
                    " heatmon_env.metrics:compute_metrics run (repeatable)")
+    p.add_argument("--batch", type=int, default=DEFAULT_BATCH, metavar="B",
+                   help="run up to B runs of one controller and M together as the copies of"
+                   " one batched env (the same results; 1: each run by itself; default"
+                   " %(default)s)")
     p.add_argument("--no-analyze", action="store_true", help="skip the report at the end")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_campaign)
