@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -30,6 +32,13 @@ import time
 from pathlib import Path
 
 from heatmon.campaign import load_design, load_results, run_campaign
+from heatmon.campaign.runner import DEFAULT_BATCH
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished children (the worker processes)."""
+    own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="campaign folder (default: a temporary one)")
     ap.add_argument("--keep", action="store_true", help="keep the temporary folder")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    ap.add_argument("--batch", type=int, default=DEFAULT_BATCH,
+                    help="runs per batched env (1: each run by itself; default %(default)s)")
     args = ap.parse_args(argv)
     if not 0 < args.fraction <= 1:
         ap.error(f"--fraction: must be in (0, 1], got {args.fraction}")
@@ -55,10 +66,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"design {design.name}: {design.n_runs} of {full.n_runs} runs"
           f" ({reps}/{full.replicates} replicates), T = {design.duration} s,"
           f" {args.workers} workers -> {out}", flush=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     summary = run_campaign(design, out, workers=args.workers, progress=True,
-                           analyze_at_end=False)
+                           analyze_at_end=False, batch=args.batch)
     wall = time.perf_counter() - t0
+    total_cpu = _cpu() - c0  # workers included: their start-up, imports and compiles
     df = load_results(out, include_errors=True)
     per_cell = df.groupby(["controller", "M"], observed=True)["wall_time"].mean()
     scale = full.duration / design.duration
@@ -70,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     rate = summary["done"] / wall * 60 if wall > 0 else 0.0
     res = {
         "config": args.config, "duration": design.duration, "workers": args.workers,
+        "batch": args.batch, "total_cpu_s": total_cpu,
+        "load_average": list(os.getloadavg()),
         "runs": int(summary["done"]), "errors": int(summary["errors"]),
         "wall_time_s": wall, "runs_per_minute": rate,
         "mean_run_wall_s": {f"{c}/M={m}": float(v) for (c, m), v in per_cell.items()},
@@ -81,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         "full_duration": full.duration,
     }
     print(f"measured: {res['runs']} runs in {wall:.1f} s = {rate:.2f} runs/min"
-          f" ({res['errors']} errors)")
+          f" ({res['errors']} errors), batch {args.batch}: {total_cpu:.1f} s of CPU in all"
+          f" (workers included), load average {os.getloadavg()[0]:.1f}")
     for k, v in res["mean_run_wall_s"].items():
         print(f"  per run {k}: wall {v:.1f} s, CPU {res['mean_run_cpu_s'][k]:.1f} s")
     print(f"full campaign on {args.workers} otherwise idle cores (CPU time x"
