@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 
 from agents.base import TeamPolicy, make_policy
 from heatmon_env import bezier
-from heatmon_env.heatmon_v0 import parallel_env
 from heatmon_env.info import SafetyInfo
+from heatmon_env.heatmon_v0 import parallel_env
 from heatmon_env.scenario import Scenario, load_scenario
 
 from .trajectory import Trajectory
