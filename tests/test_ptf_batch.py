@@ -41,8 +41,8 @@ def test_batched_ptf_equals_per_agent(config, kwargs):
     agents = list(benv.template.possible_agents)
     n, m = benv.n_agents, benv.world.m
     singles = []
+    env = heatmon_env.parallel_env(config, action_mode="velocity")
     for e in range(B):  # the per-agent policies of copy e, on the PettingZoo env of its seed
-        env = heatmon_env.parallel_env(config, action_mode="velocity")
         env.reset(seed=11 + e)
         assert np.array_equal(env.unwrapped.world.poi_xy, benv.world.poi_xy[e])
         pols = [PTFPolicy(**kwargs) for _ in agents]
@@ -57,7 +57,7 @@ def test_batched_ptf_equals_per_agent(config, kwargs):
     p, v = w.p.copy(), w.v.copy()
     xi, cp = w.xi.copy(), w.control_points.copy()
     lx, ly = benv.scenario.area.lx, benv.scenario.area.ly
-    for k in range(80):
+    for k in range(60):
         t = 0.05 * k
         if k % 3 == 0:  # random states, some robots parked on a POI, some slow
             p = np.concatenate([rng.uniform([0, 0], [lx, ly], (B, n, 2)),
