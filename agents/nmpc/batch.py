@@ -24,13 +24,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from heatmon_env import bezier
+
 from ..base import SolverStats
 from ..deadlock_batch import BatchStallDetector, batchable
 from .calls import BufferedCall
+from .formulation import SLACK_L1, SLACK_L2
 from .policy import NMPCPolicy
 from .rti import QP_OK
 from .solvers import ACCEPTED_STATUSES
-from .warm_start import MULTISTART_PERIOD, best_candidate, candidates
+from .warm_start import MULTISTART_PERIOD, N_CANDIDATES, best_candidate, candidates
 
 if TYPE_CHECKING:  # pragma: no cover
     from heatmon_env.vector import BatchHeatMonitoringEnv
@@ -67,6 +70,7 @@ class _Agent:
         self.lam_x = np.zeros((B, form.lbx.size))
         self.lam_g = np.zeros((B, form.lbg.size))
         self.rti = BufferedCall(pr.functions["rti"].map(B))
+        self.scorer = BufferedCall(pr.scorer.map(B))  # every copy's candidates in one call
         self.rti.args[3][:] = float(pol.config.rti_iterations)
         self.shift = pol._warm_start.shift(self.st, np.eye(4))  # bezier.resample's map
         self.calls = 0
@@ -178,7 +182,9 @@ class BatchNMPC:
                             axis=1)
         x0 = np.clip(x0, form.lbx, form.ubx)
         score = ~ag.last_ok if (ag.calls - 1) % MULTISTART_PERIOD else np.ones(self.B, bool)
-        if score.any():
+        if score.all():
+            x0 = self._best_candidates(ag, x0, shifted, P)
+        elif score.any():  # after a failure between two scorings: that copy alone
             scorer = pol._call(pol.problem, "scorer")
             for e in np.flatnonzero(score):
                 x0[e] = best_candidate(form, scorer, candidates(st, form, shifted[e], P[e]),
@@ -189,7 +195,11 @@ class BatchNMPC:
         call.args[2][:] = ag.lam_g
         call()
         x, lam_x, lam_g, info = (r.copy() for r in call.res)
-        ok = np.isin(info[:, 0].astype(int), QP_OK) & np.all(np.isfinite(x), axis=1)
+        flag = info[:, 0].astype(int)
+        ok = np.zeros(self.B, bool)
+        for q in QP_OK:
+            ok |= flag == q
+        ok &= np.all(np.isfinite(x), axis=1)
         iters = info[:, 1].astype(np.int64)
         status = ["rti"] * self.B
         for e in np.flatnonzero(~ok):  # the full sqp solve from the same start
@@ -224,6 +234,58 @@ class BatchNMPC:
         ag.status.append(status)
         ag.success.append(ok.copy())
         return res
+
+    def _best_candidates(self, ag: _Agent, x_shift: F, shifted: F, P: F) -> F:
+        """Every copy's :func:`~agents.nmpc.warm_start.best_candidate` of its
+        :func:`~agents.nmpc.warm_start.candidates`, the B scorings in one call.
+
+        ``x_shift`` is the clipped shifted curve; the candidates use the unclipped one.
+        """
+        st, form, sl = ag.st, ag.form, ag.sl
+        B, d = self.B, st.d
+        x_sh = np.concatenate([shifted[:, r] for r in st.free_rows] + [np.zeros((B, 1))],
+                              axis=1)
+        a0 = P[:, sl["a0"]] if st.acc_continuity else None
+        fixed = bezier.continuity_points(P[:, sl["p0"]], P[:, sl["v0"]], st.horizon, a0)
+        cp = np.concatenate([fixed, x_sh[:, :st.n_free].reshape(B, -1, d)], axis=1)
+        c1, c2 = cp[:, 1], cp[:, 2]
+        reach = st.horizon * st.planar_speed / 3.0
+        zero = np.zeros((B, 1))
+        out = [x_sh, np.concatenate([c2, zero], axis=1) if st.acc_continuity
+               else np.concatenate([c1, c1, zero], axis=1)]  # a stop
+        xi = P[:, sl["xi0"]]
+        poi = P[:, sl["poi"]].reshape(B, st.m, 2)
+        order = np.argsort(-(P[:, sl["h"]] * xi**2), axis=-1)[:, :N_CANDIDATES - 2]
+        rows = np.arange(B)
+        for c in range(order.shape[1]):
+            target = cp[:, 0].copy()
+            target[:, :2] = poi[rows, order[:, c]]
+            if d == 3:
+                target[:, 2] = st.z_d
+            base = c2 if st.acc_continuity else c1
+            u = target - base
+            n = np.maximum(np.sqrt(np.vecdot(u, u)), 1e-9)[:, None]  # as np.linalg.norm
+            if st.acc_continuity:
+                out.append(np.concatenate([c2 + reach * u / n, zero], axis=1))
+            else:
+                u = u / n
+                out.append(np.concatenate([c1 + reach * u, c1 + 2 * reach * u, zero], axis=1))
+        while len(out) < N_CANDIDATES:  # fewer POIs than candidate slots
+            out.append(out[0])
+        xs = np.clip(np.stack(out, axis=1), form.lbx, form.ubx)  # (B, K, n_x)
+        sc = ag.scorer
+        sc.args[0][...] = xs.reshape(B * N_CANDIDATES, -1)
+        sc.args[1][...] = P
+        sc()
+        f = sc.res[0].reshape(B, N_CANDIDATES)
+        g = sc.res[1].reshape(B, N_CANDIDATES, -1)
+        viol = np.maximum(np.maximum(form.lbg - g, g - form.ubg), 0.0).max(axis=-1)
+        score = f + SLACK_L1 * viol + SLACK_L2 * viol**2
+        score[~np.isfinite(score)] = np.inf
+        k = np.argmin(score, axis=1)
+        x0 = xs[rows, k].copy()
+        x0[:, -1] = viol[rows, k]
+        return x0
 
     def _full_solve(self, ag: _Agent, x0: F, p: F, e: int) -> tuple[F, F, F, dict]:
         """Copy ``e``'s full solve with its multipliers (``NMPCPolicy._full_solve``)."""
