@@ -207,10 +207,19 @@ def test_ctrl_c_keeps_finished_runs_and_releases_the_lock(tmp_path, monkeypatch)
 def test_stop_ends_the_campaign_after_a_stored_run(tmp_path):
     out = tmp_path / "o"
     with pytest.raises(KeyboardInterrupt):
-        run(design(replicates=3), out, stop=lambda: True)
+        run(design(replicates=3), out, stop=lambda: True, batch=1)
     assert count_rows(out / "results.sqlite") == 1
-    s = run(design(replicates=3), out, stop=lambda: False)
+    s = run(design(replicates=3), out, stop=lambda: False, batch=1)
     assert s["skipped"] == 1 and s["done"] == 2
+
+
+def test_stop_ends_a_batched_campaign_after_a_stored_group(tmp_path):
+    out = tmp_path / "o"
+    with pytest.raises(KeyboardInterrupt):  # the first group's runs are all stored
+        run(design(replicates=3), out, stop=lambda: True, batch=2)
+    assert count_rows(out / "results.sqlite") == 2
+    s = run(design(replicates=3), out, stop=lambda: False, batch=2)
+    assert s["skipped"] == 2 and s["done"] == 1
 
 
 @pytest.mark.slow
@@ -220,8 +229,9 @@ def test_cli_ctrl_c_exits_130_and_the_rerun_resumes(tmp_path):
     # runs of about a second each: the interrupt comes in the middle of one
     cfg.write_text(yaml.safe_dump(design(controllers=["ptf"], M=[3, 5], replicates=3,
                                          duration=150.0)))
+    # run by run (--batch 1): a batched group of three would be the run in progress
     args = [*HEATMON, "campaign", "--config", str(cfg), "--out", str(out), "--workers", "0",
-            "--no-progress", "--no-analyze"]
+            "--no-progress", "--no-analyze", "--batch", "1"]
     proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         db = out / "results.sqlite"
@@ -244,7 +254,8 @@ def test_cli_ctrl_c_exits_130_and_the_rerun_resumes(tmp_path):
     assert 1 <= kept < 6
     with cp.FolderLock(out):
         pass
-    res = subprocess.run(args, capture_output=True, text=True, timeout=120, check=False)
+    # the rerun batched (the default): the same rows
+    res = subprocess.run(args[:-2], capture_output=True, text=True, timeout=120, check=False)
     assert res.returncode == 0, res.stderr
     assert f"{kept} already finished" in res.stderr
     assert count_rows(out / "results.sqlite") == 6
