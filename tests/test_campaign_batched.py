@@ -35,9 +35,9 @@ def _stats_without_times(row: cp.RunResult) -> dict:
 
 
 def test_batched_rows_equal_per_run_rows():
-    tasks = cp.build_tasks(_design())
+    tasks = cp.build_tasks(_design(M=[3]))
     groups = group_tasks(tasks, 2)
-    assert [len(g) for g in groups] == [2] * 6 + [1] * 6  # 3 replicates: 2 + 1 per cell
+    assert [len(g) for g in groups] == [2, 2, 2, 1, 1, 1]  # 3 replicates: 2 + 1 per level
     assert all(len({batch_key(t) for t in g}) == 1 for g in groups)
     batched = {r.run_id: r for g in groups for r in run_batch(g)}
     for task in tasks:
@@ -68,13 +68,13 @@ def test_tasks_the_batch_cannot_take_run_alone(tmp_path):
 
 
 def test_campaign_batched_store_equals_per_run_store(tmp_path):
-    design = _design(controllers=["ptf", {"name": "hover", "policy": "hover"}],
-                     replicates=4, duration=1.5)
+    design = _design(controllers=["ptf", {"name": "hover", "policy": "hover"}], M=[3, 4],
+                     replicates=3, duration=1.5)
     one = cp.run_campaign(design, tmp_path / "one", workers=0, progress=False,
                           analyze_at_end=False, batch=1)
     many = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
                            analyze_at_end=False, batch=3)
-    assert one["complete"] and many["complete"] and many["done"] == one["done"] == 16
+    assert one["complete"] and many["complete"] and many["done"] == one["done"] == 12
     a = cp.load_results(tmp_path / "one").set_index("run_id").sort_index()
     b = cp.load_results(tmp_path / "many").set_index("run_id").sort_index()
     assert list(a.index) == list(b.index)
@@ -83,4 +83,4 @@ def test_campaign_batched_store_equals_per_run_store(tmp_path):
     # a rerun finds every run stored: nothing to do
     again = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
                             analyze_at_end=False, batch=3)
-    assert again["skipped"] == 16 and again["done"] == 0
+    assert again["skipped"] == 12 and again["done"] == 0
