@@ -111,8 +111,10 @@ def test_campaign_survives_a_killed_dask_worker(tmp_path, spawn):
     cfg.write_text(yaml.safe_dump(DESIGN))
     out = tmp_path / "out"
     db = out / "results.sqlite"
+    # groups of two runs: both workers store runs before one is killed (a group of ten
+    # could be all the victim ever held)
     command = [*HEATMON, "campaign", "--config", str(cfg), "--out", str(out), "--scheduler",
-               address, "--no-progress", "--no-analyze"]
+               address, "--no-progress", "--no-analyze", "--batch", "2"]
     n_runs = cp.load_design(dict(DESIGN)).n_runs
     expected = {t.run_id for t in cp.build_tasks(cp.load_design(dict(DESIGN)))}
     assert n_runs == len(expected) == 120
