@@ -10,7 +10,8 @@ extrapolated wall time of the full design:
 * ``by_cost``: per controller and M, the mean wall time of one run times the full count,
   summed and divided by the number of workers (ideal load balance);
 * ``by_cpu``: the same with each run's CPU time: the wall time on otherwise idle cores,
-  independent of what else loads the machine during the measurement.
+  less dependent on what else loads the machine (it still grows with the load: caches
+  and cores are shared).
 
 Usage::
 
