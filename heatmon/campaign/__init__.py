@@ -16,8 +16,11 @@ Modules, one job each:
   spec argument, ``kwargs`` (one team built per spec), no ``trust`` from a file.
 * :mod:`~heatmon.campaign.tasks` -- the typed records: :class:`CampaignTask` (one run, what
   :func:`build_tasks` makes) and :class:`RunResult` (its result row); :func:`paired_seed`.
-* :mod:`~heatmon.campaign.runner` -- :func:`run_one` (a pure function of its task that
-  never raises for a failed run), :func:`prepare_out`, :func:`run_campaign`.
+* :mod:`~heatmon.campaign.one` -- :func:`run_one` (a pure function of its task that
+  never raises for a failed run); :mod:`~heatmon.campaign.batched` -- :func:`run_batch`, a
+  group of runs as the copies of one batched env; :mod:`~heatmon.campaign.values` -- the
+  result columns of a finished run;
+* :mod:`~heatmon.campaign.runner` -- :func:`prepare_out`, :func:`run_campaign`.
 * :mod:`~heatmon.campaign.executors` -- one interface (``submit`` / ``as_completed``) over
   the calling process, local worker processes and a dask.distributed cluster.
 * :mod:`~heatmon.campaign.store` -- :class:`ResultStore` (SQLite ``DIR/results.sqlite``,

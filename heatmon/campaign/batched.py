@@ -39,7 +39,7 @@ from heatmon_env.metrics import compute_metrics
 from heatmon_env.scenario import load_scenario
 
 from ._common import stable_hash
-from .runner import run_one
+from .one import run_one
 from .tasks import CampaignTask, RunResult
 from .trust import DEFAULT_METRICS, DEFAULT_SIMULATE
 from .values import result_values

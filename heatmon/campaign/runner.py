@@ -4,29 +4,24 @@
 from __future__ import annotations
 
 import datetime as _dt
-import importlib
 import json
 import logging
-import os
-import socket
 import time
-import traceback
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any, TypedDict
+from typing import TypedDict
 
-import numpy as np
-
-from heatmon_env.atomic import replacing, write_text
+from heatmon_env.atomic import write_text
 
 from ._common import FORMAT_VERSION, CampaignError, inside, json_default
+from .batched import group_tasks, run_batch
 from .design import CampaignDesign, check_hooks
 from .executors import Executor, make_executor
 from .lock import FolderLock
+from .one import run_one
 from .report import analyze
 from .store import ResultStore, read_design_doc
 from .tasks import CampaignTask, RunResult, build_tasks
-from .values import result_values
 
 __all__ = ["CampaignSummary", "prepare_out", "run_campaign", "run_one"]
 
@@ -35,70 +30,6 @@ log = logging.getLogger(__name__)
 #: Runs of one controller and M run together as the copies of one batched env, at most this
 #: many (:mod:`heatmon.campaign.batched`).
 DEFAULT_BATCH = 10
-
-
-def _resolve(target: str) -> Callable:
-    module, _, name = target.partition(":")
-    return getattr(importlib.import_module(module), name)
-
-
-def _save_trajectory(traj: Any, path: Path) -> None:
-    if hasattr(traj, "save"):  # heatmon.trajectory.Trajectory: atomic npz, Trajectory.load
-        traj.save(path)
-        return
-    with replacing(path) as tmp:
-        np.savez_compressed(tmp, t=np.asarray(traj.t, float), p=np.asarray(traj.p, float),
-                            v=np.asarray(traj.v, float), xi=np.asarray(traj.xi, float),
-                            poi_xy=np.asarray(traj.poi_xy, float))
-
-
-def run_one(task: CampaignTask | Mapping[str, Any]) -> RunResult:
-    """Run one campaign task; return its result row (never raises for a failed run).
-
-    A pure function of ``task`` (see :func:`heatmon.campaign.build_tasks`): it builds the
-    scenario from the task's mapping, the team policy from the spec and kwargs, simulates
-    ``duration`` s with ``seed`` through ``task.simulate`` and computes the Sec. VII metrics
-    (SPEC decision 9) with ``task.metrics``. An exception in the run is recorded in the
-    row's ``error``; the campaign goes on.
-
-    Parameters
-    ----------
-    task : CampaignTask or mapping
-        The run (a mapping is read with :meth:`CampaignTask.from_dict`). Its ``simulate``
-        and ``metrics`` are imported as given: :func:`run_campaign` checks them against
-        the allow-list before any task is made.
-
-    Raises
-    ------
-    KeyboardInterrupt
-        When Ctrl-C stopped the simulation (the run is not a result; the campaign stops).
-    """
-    t0, c0 = time.perf_counter(), time.process_time()
-    if not isinstance(task, CampaignTask):
-        task = CampaignTask.from_dict(dict(task))
-    row = RunResult.for_task(task, host=socket.gethostname(), pid=os.getpid())
-    try:
-        simulate = _resolve(task.simulate)
-        compute_metrics = _resolve(task.metrics)
-        kwargs = {"policy_kwargs": task.policy_kwargs} if task.policy_kwargs else {}
-        traj = simulate(task.scenario, task.policy, duration=task.duration, seed=task.seed,
-                        progress=False, **kwargs)
-        if getattr(traj, "interrupted", False):
-            if getattr(traj, "error", None) is None:  # Ctrl-C: stop, this run is no result
-                raise KeyboardInterrupt
-            raise RuntimeError(f"run stopped before the end: {traj.error}")
-        values = result_values(traj, task, compute_metrics)
-        if task.trajectory_path:
-            _save_trajectory(traj, Path(task.trajectory_path))
-        for k, val in values.items():
-            setattr(row, k, val)
-    except Exception as err:  # noqa: BLE001 - a failed run is a row, not the end
-        tb = traceback.format_exc(limit=6)
-        row.error = f"{type(err).__name__}: {err}\n{tb}"[-4000:]
-    row.wall_time = time.perf_counter() - t0
-    row.cpu_time = time.process_time() - c0
-    row.finished_at = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    return row
 
 
 def prepare_out(out: str | Path, design: CampaignDesign, tasks: list[CampaignTask],
@@ -286,8 +217,6 @@ def _run_locked(design: CampaignDesign, out: Path, *, workers: int, scheduler: s
                        unit="run", smoothing=0.05, dynamic_ncols=True)
         # every task is queued at once; each result is stored the moment it arrives, so a
         # killed campaign loses only the runs in flight (queued ones were never started)
-        from .batched import group_tasks, run_batch
-
         for group in group_tasks(todo, batch):
             if len(group) == 1:
                 futures[ex.submit(run_one, group[0])] = group
