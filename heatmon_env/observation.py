@@ -1,20 +1,29 @@
-"""Where each entry of an agent's observation comes from (the env's gather indices), and
-the bound of its velocity entries.
+"""The observation as a list of named blocks, what each agent is told, and the bounds.
 
-Every agent's observation is one gather ``src[plus] - src[minus]`` from the world's
-source vector; :func:`observation_index` gives the indices for N agents and M POIs (M
-slots, each with a mask bit, when the scenario has POI events). :func:`velocity_bound`
-derives the Box bound of the velocity block from the scenario.
+An agent's observation is the concatenation of the blocks of an
+:class:`ObservationLayout`: the world's three (``own``, ``pois``, ``others``), then those
+the extensions append (:mod:`heatmon_env.ext`). A block has ``items`` (1, the POI slots,
+the other robots) of the same named fields; an extension may also add a field to every
+item of a block (the POI slots' presence bit of ``events:``). Nothing outside this module
+computes an offset: :meth:`ObservationLayout.columns` names them. The values come from a
+:class:`View`, what each agent is told (the world's truth, changed in place by the
+extensions' ``tell`` hooks: messages, estimates, noise). :func:`velocity_bound` derives the
+Box bound of the velocity entries from the scenario; :func:`observation_index` gives the
+world's layout as one gather (for the batched env, which runs it without extensions).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["clip_to_box", "observation_index", "velocity_bound"]
+from .robots import plant
+
+__all__ = ["Block", "ObservationLayout", "View", "clip_to_box", "observation_index",
+           "velocity_bound", "world_layout"]
 
 
 def clip_to_box(obs: NDArray[np.float32], lo: NDArray[np.float32], hi: NDArray[np.float32],
@@ -48,13 +57,153 @@ def velocity_bound(scenario: Any) -> NDArray[np.float64]:
     sides = np.array([a.lx, a.ly, a.lz], float)
     bound = np.zeros(3)
     for r in scenario.robots:
-        if r.kind == "uav":
-            v = np.sqrt(2.0 * r.a_max * sides)
-        else:
-            s = float(np.hypot(r.v_max, r.b * r.omega_max))
-            v = np.array([s, s, 0.0])
-        bound = np.maximum(bound, v)
+        bound = np.maximum(bound, plant(r.kind).velocity_bound(r, sides))
     return bound
+
+
+@dataclass
+class Block:
+    """A named part of the observation: ``items`` rows of the same named fields."""
+
+    name: str
+    items: int
+    fields: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = field(
+        default_factory=dict)  # name -> (lo, hi), each of the field's width
+
+    @property
+    def width(self) -> int:
+        """Entries per item."""
+        return sum(len(lo) for lo, _ in self.fields.values())
+
+
+class ObservationLayout:
+    """The observation's blocks, in order (module docstring)."""
+
+    def __init__(self) -> None:
+        self.blocks: dict[str, Block] = {}
+
+    def add_block(self, name: str, items: int = 1) -> Block:
+        """Append an empty block; fill it with :meth:`add_field`."""
+        if name in self.blocks:
+            raise ValueError(f"observation block {name!r}: already in the layout")
+        self.blocks[name] = b = Block(name, int(items))
+        return b
+
+    def add_field(self, block: str, name: str, lo: Any, hi: Any) -> None:
+        """Add a field (bounds ``lo``, ``hi``, one per entry) to every item of ``block``."""
+        lo, hi = np.atleast_1d(np.asarray(lo, float)), np.atleast_1d(np.asarray(hi, float))
+        self.blocks[block].fields[name] = (lo, hi)
+
+    @property
+    def size(self) -> int:
+        """Entries of one agent's observation."""
+        return sum(b.items * b.width for b in self.blocks.values())
+
+    def columns(self, block: str, name: str | None = None) -> NDArray[np.int64]:
+        """The entries of a block, (items, width), or of one of its fields, (items, w)."""
+        off = 0
+        for b in self.blocks.values():
+            if b.name == block:
+                cols = off + np.arange(b.items * b.width).reshape(b.items, b.width)
+                if name is None:
+                    return cols
+                at = 0
+                for f, (lo, _) in b.fields.items():
+                    if f == name:
+                        return cols[:, at:at + len(lo)]
+                    at += len(lo)
+                raise KeyError(f"observation block {block!r} has no field {name!r}")
+            off += b.items * b.width
+        raise KeyError(f"no observation block {block!r}")
+
+    def bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The Box bounds of one agent's observation, float32."""
+        lo = [np.tile(np.concatenate([f[0] for f in b.fields.values()]), b.items)
+              for b in self.blocks.values()]
+        hi = [np.tile(np.concatenate([f[1] for f in b.fields.values()]), b.items)
+              for b in self.blocks.values()]
+        return np.concatenate(lo).astype(np.float32), np.concatenate(hi).astype(np.float32)
+
+    def assemble(self, values: dict[str, dict[str, NDArray[np.float64]]], n: int
+                 ) -> NDArray[np.float64]:
+        """Every agent's observation (n, size) from ``values[block][field]``, each
+        (n, items, width) or (n, width) for a one-item block; a missing field is 0."""
+        parts = []
+        for b in self.blocks.values():
+            got = values.get(b.name, {})
+            cols = []
+            for f, (lo, _) in b.fields.items():
+                v = got.get(f)
+                shape = (n, b.items, len(lo))
+                cols.append(np.zeros(shape) if v is None else np.reshape(v, shape))
+            parts.append(np.concatenate(cols, axis=2).reshape(n, -1))
+        return np.concatenate(parts, axis=1)
+
+
+@dataclass
+class View:
+    """What each agent j is told now (row j of every array); the world's truth at first.
+
+    ``p`` (N, 3): its own measured position; ``v`` (N, 3), ``theta`` (N,): its own
+    velocity and heading; ``known_p`` (N, N, 3), ``known_cp`` (N, N, 4, 3): the positions
+    and last curves it knows of every robot (its own row unused); ``xi`` (N, M): the heats
+    it is told; ``poi_xy`` (M, 2); ``hidden_pois`` (M,): POI slots shown as zeros (empty
+    slots), or None; ``t_frac``: ``t / T``; ``others`` (N, N - 1): the other robots of each
+    agent, scenario order.
+    """
+
+    p: NDArray[np.float64]
+    v: NDArray[np.float64]
+    theta: NDArray[np.float64]
+    known_p: NDArray[np.float64]
+    known_cp: NDArray[np.float64]
+    xi: NDArray[np.float64]
+    poi_xy: NDArray[np.float64]
+    t_frac: float
+    others: NDArray[np.int64]
+    hidden_pois: NDArray[np.bool_] | None = None
+
+    @classmethod
+    def of_world(cls, world: Any, t_frac: float, others: NDArray[np.int64]) -> View:
+        """The world's truth, told to every agent."""
+        team, n = world.team, world.n
+        return cls(p=team.p.copy(), v=team.v.copy(), theta=team.theta.copy(),
+                   known_p=np.broadcast_to(team.p, (n, n, 3)).copy(),
+                   known_cp=np.broadcast_to(world.control_points, (n, n, 4, 3)).copy(),
+                   xi=np.broadcast_to(world.xi, (n, world.m)).copy(),
+                   poi_xy=world.poi_xy.copy(), t_frac=t_frac, others=others)
+
+    def blocks(self) -> dict[str, dict[str, NDArray[np.float64]]]:
+        """The world's blocks of every agent's observation (:func:`world_layout`)."""
+        n = len(self.p)
+        rows = np.arange(n)[:, None]
+        p = self.p
+        own = {"p": p, "v": self.v, "cos": np.cos(self.theta), "sin": np.sin(self.theta),
+               "t": np.full(n, self.t_frac)}
+        pois = {"mu": self.poi_xy[None, :, :] - p[:, None, :2], "xi": self.xi}
+        o = self.others
+        others = {"p": self.known_p[rows, o] - p[:, None, :],
+                  "cp": (self.known_cp[rows, o] - p[:, None, None, :]).reshape(n, -1, 12)}
+        return {"own": own, "pois": pois, "others": others}
+
+
+def world_layout(n: int, m: int, area: Any, velocity: NDArray[np.float64],
+                 heats: tuple[float, float]) -> ObservationLayout:
+    """The world's blocks: ``own`` (p, v, cos, sin, t), ``pois`` (mu - Pi p, xi) per POI
+    slot, ``others`` (p_r - p, control points - p) per other robot, with their bounds."""
+    span = float(max(area.lx, area.ly, area.lz))
+    lay = ObservationLayout()
+    lay.add_block("own")
+    for f, lo, hi in (("p", [0.0] * 3, [area.lx, area.ly, area.lz]), ("v", -velocity, velocity),
+                      ("cos", -1.0, 1.0), ("sin", -1.0, 1.0), ("t", 0.0, 1.0)):
+        lay.add_field("own", f, lo, hi)
+    lay.add_block("pois", m)
+    lay.add_field("pois", "mu", [-span] * 2, [span] * 2)
+    lay.add_field("pois", "xi", heats[0], heats[1])
+    lay.add_block("others", n - 1)
+    lay.add_field("others", "p", [-span] * 3, [span] * 3)
+    lay.add_field("others", "cp", [-span] * 12, [span] * 12)
+    return lay
 
 
 def observation_index(n: int, m: int, mask: bool = False

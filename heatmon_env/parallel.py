@@ -14,13 +14,12 @@ from pettingzoo import ParallelEnv
 
 from . import bezier
 from .actions import INVALID_ACTION_MODES, action_shapes, check_action, expected_action
-from .comms import Comms
-from .energy_env import energy_view
 from .env_options import DEFAULT_CONFIG, check_info_mode, merge_overrides, with_max_cycles
 from .heat import heat_bounds, sigma
 from .info import AgentInfo, SafetyInfo, safety_info
 from .info_arrays import ArrayInfos
-from .observation import clip_to_box, observation_index, velocity_bound
+from .ext.registry import extension_classes
+from .observation import View, clip_to_box, observation_index, velocity_bound, world_layout
 from .render import RENDER_MODES, RenderState
 from .scenario import Scenario, load_scenario
 from .world import World
@@ -161,7 +160,6 @@ class HeatMonitoringEnv(ParallelEnv):
         self._invalid_actions = np.zeros(len(self.scenario.robots), int)  # this episode's
         self._obs_clips = np.zeros(len(self.scenario.robots), int)  # observations clipped
         self.world = World(self.scenario)
-        self._comms = Comms(self.scenario, self.world)  # what each agent knows
         sc = self.scenario
         self.possible_agents = list(sc.agent_names)
         self.agents: list[str] = []
@@ -171,14 +169,15 @@ class HeatMonitoringEnv(ParallelEnv):
         self._others_idx = np.array([[r for r in range(n) if r != j] for j in range(n)],
                                     int).reshape(n, n - 1)
         self._events = sc.events is not None  # POIs come and go: a mask bit per slot
+        # the extensions the scenario switches on, in the registry's order (heatmon_env.ext)
+        self._extensions = [cls(self) for cls in extension_classes() if cls.active(sc)]
+        self._comms = next(e for e in self._extensions if e.section == "communication")
+        # the world's layout as one gather, for the batched env (no extension changes it)
         self._obs_plus, self._obs_minus = observation_index(n, m, self._events)
-        per = 4 if self._events else 3
-        self._poi_cols = 9 + per * np.arange(m)[:, None] + np.arange(per)  # (m, per)
         self.n_agents, self.n_pois = n, m
         a = sc.area
         self._lo = np.zeros(3)
         self._hi = np.array([a.lx, a.ly, a.lz])
-        span = float(max(a.lx, a.ly, a.lz))
         p, hg = sc.pois, sc.heat
         xi0 = p.xi0 if p.positions is not None else p.random.xi0  # values, or their range
         if self._events:
@@ -186,15 +185,12 @@ class HeatMonitoringEnv(ParallelEnv):
         xi_lo, xi_hi = heat_bounds(xi0, hg.k_r, hg.k_d, sc.duration)
         self.heat_bounds = (xi_lo, xi_hi)  # every heat of the episode lies within
         self.velocity_bound = vb = velocity_bound(sc)  # (3,) [m/s], every robot's
-        own_lo = np.r_[self._lo, -vb, -1, -1, 0]
-        own_hi = np.r_[self._hi, vb, 1, 1, 1]
-        poi_lo = np.tile([-span, -span, xi_lo] + [0.0] * self._events, m)
-        poi_hi = np.tile([span, span, xi_hi] + [1.0] * self._events, m)
-        oth = np.full(15 * (n - 1), span)
-        self._obs_lo = np.r_[own_lo, poi_lo, -oth].astype(np.float32)
-        self._obs_hi = np.r_[own_hi, poi_hi, oth].astype(np.float32)
-        self._energy = energy_view(self, self._others_idx)  # batteries (energy_env.py)
-        self._obs_lo, self._obs_hi = self._energy.bounds(self._obs_lo, self._obs_hi)
+        #: the observation's named blocks: the world's, then the extensions'
+        self.observation_layout = world_layout(n, m, a, vb, (xi_lo, xi_hi))
+        for ext in self._extensions:
+            ext.observation(self.observation_layout)
+        self._obs_lo, self._obs_hi = self.observation_layout.bounds()
+        self._poi_cols = self.observation_layout.columns("pois")  # (m, fields)
         # PettingZoo's dict attributes, read by wrappers (skrl's) that do not call the methods
         self.observation_spaces: dict[str, spaces.Box] = {
             ag: spaces.Box(self._obs_lo, self._obs_hi, dtype=np.float32)
@@ -207,9 +203,7 @@ class HeatMonitoringEnv(ParallelEnv):
                 lo = np.tile(self._lo, 4).astype(np.float32)
                 hi = np.tile(self._hi, 4).astype(np.float32)
             else:
-                vz = team.v_z_max[j] if team.is_uav[j] else 0.0
-                vm = team.v_xy_max[j]
-                hi = np.array([vm, vm, vz], np.float32)
+                hi = team.speed_box[j].astype(np.float32)
                 lo = -hi
             self.action_spaces[ag] = spaces.Box(lo, hi, dtype=np.float32)
         b_lo = np.tile(self._lo, 4).astype(np.float32).astype(float)
@@ -241,7 +235,8 @@ class HeatMonitoringEnv(ParallelEnv):
         if seed is not None or self._np_random is None:
             self._np_random, _ = gymnasium.utils.seeding.np_random(seed)
         self.world.reset(self._np_random)
-        self._comms.reset(seed)
+        for ext in self._extensions:
+            ext.reset(seed)
         self._obs_clips[:] = 0
         self.agents = list(self.possible_agents)
         self._last_step = None
@@ -258,7 +253,8 @@ class HeatMonitoringEnv(ParallelEnv):
         if not isinstance(actions, Mapping):
             raise TypeError(
                 f"actions: must be a mapping agent -> action, got {type(actions).__name__}")
-        self._energy.check_actions(actions)  # batteries: count those for absent robots
+        for ext in self._extensions:  # batteries: count those for absent robots
+            ext.check_actions(actions)
         w = self.world
         if w.steps == 0:  # a new episode: count its invalid actions afresh
             self._invalid_actions = np.zeros(self.n_agents, int)
@@ -332,7 +328,8 @@ class HeatMonitoringEnv(ParallelEnv):
 
     def _finish_step(self, res: Any) -> tuple[dict, dict, dict, dict, dict]:
         w = self.world
-        self._comms.after_step()
+        for ext in self._extensions:  # messages and estimates, POI estimates
+            ext.after_period()
         self._last_step = res
         reward = -self.scenario.reward_scale * res.cost
         truncated = w.steps >= self.scenario.n_steps
@@ -341,7 +338,8 @@ class HeatMonitoringEnv(ParallelEnv):
         rewards = {ag: float(reward) for ag in agents}
         terms = {ag: False for ag in agents}
         truncs = {ag: bool(truncated) for ag in agents}
-        self._energy.finish(terms)  # robots that ran out: terminated, then gone
+        for ext in self._extensions:  # batteries: robots that ran out, terminated, then gone
+            ext.terminated(terms)
         if truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -355,13 +353,17 @@ class HeatMonitoringEnv(ParallelEnv):
         p, v, th = team.p, team.v, team.theta
         tfrac = min(w.t / self.scenario.duration, 1.0)
         cp = w.control_points
-        # every agent's observation in one gather, then clipped to the Box (and counted)
-        src = np.concatenate([p.ravel(), v.ravel(), np.cos(th), np.sin(th), [tfrac],
-                              w.poi_xy.ravel(), w.xi, cp.ravel(), [0.0],
-                              w.poi_active if self._events else []])
-        all_obs = self._comms.gather(src, self._obs_plus, self._obs_minus).astype(np.float32)
-        all_obs = self._energy.observe(all_obs)
-        empty = self._poi_cols[~w.poi_active].ravel() if self._events else None  # zeros
+        # what each agent is told (the truth, then each extension's say), as named blocks,
+        # then clipped to the Box (and counted)
+        view = View.of_world(w, tfrac, self._others_idx)
+        for ext in self._extensions:
+            ext.tell(view)
+        blocks = view.blocks()
+        for ext in self._extensions:
+            ext.observe(blocks, view)
+        all_obs = self.observation_layout.assemble(blocks, self.n_agents).astype(np.float32)
+        hidden = view.hidden_pois
+        empty = self._poi_cols[hidden].ravel() if hidden is not None else None  # zeros
         self._obs_clips += clip_to_box(all_obs, self._obs_lo, self._obs_hi, empty)
         active_ro = w.poi_active.copy()
         active_ro.flags.writeable = False
@@ -392,8 +394,8 @@ class HeatMonitoringEnv(ParallelEnv):
                 "safety": safety,
                 "observation_clips": int(self._obs_clips[j]),
             }
-        self._comms.update_infos(infos, self._index)
-        self._energy.update_infos(infos, self._index)
+        for ext in self._extensions:
+            ext.infos(infos, view)
         return obs, infos
 
     def _safety_info(self) -> SafetyInfo:

@@ -66,6 +66,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import (
     Field,
+    create_model,
     ValidationError,
     field_validator,
     model_validator,
@@ -95,9 +96,8 @@ from .scenario_checks import (
     check_times,
     format_error,
 )
-from .scenario_comms import Communication, CommunicationField
-from .scenario_energy import Energy, check_energy
-from .scenario_events import Events, check_events
+from .ext.events.schema import Events
+from .ext.registry import EXTENSIONS, schema_module
 from .scenario_limits import check_costs, check_heat_step, check_reward_range, initial_heats
 from .scenario_parts import (
     Area,
@@ -243,7 +243,7 @@ class UGVConfig(_RobotBase):
         return v
 
 
-class Scenario(_Strict):
+class _WorldScenario(_Strict):
     """A validated monitoring scenario. Build it with :func:`load_scenario`.
 
     Times in seconds, each a finite number > 0 and at most 10^6: ``physics_dt`` divides
@@ -268,22 +268,13 @@ class Scenario(_Strict):
         min_length=1, max_length=MAX_ROBOTS
     )
     no_fly_zones: list[NoFlyZone] = Field(default_factory=list, max_length=MAX_ZONES)
-    communication: CommunicationField = Field(  # scenario_comms; dumped only when not default
-        default_factory=Communication, exclude_if=lambda c: c == Communication())
-    events: Events | None = Field(  # scenario_events: POIs added, moved, removed
-        default=None, exclude_if=lambda e: e is None)
-    energy: Energy | None = Field(default=None, exclude_if=lambda e: e is None)  # batteries
+    # the extensions' sections (communication, events, energy, ...) are added from the
+    # registry below (heatmon_env.ext.registry); each folder's schema.py defines its own
 
     @model_validator(mode="after")
-    def _check(self) -> Scenario:
+    def _check(self) -> _WorldScenario:
         check_times(self.control_dt, self.physics_dt, self.horizon, self.duration)
-        if self.events is not None:
-            if self.communication.heat_map != "ground_station":
-                raise ValueError("events: supported with communication.heat_map:"
-                                 " ground_station only")
-            check_events(self.events, self.pois.count, self.area, self.no_fly_zones,
-                         self.duration, self.control_dt, self.pois.positions)
-        ev = self.events
+        ev = getattr(self, "events", None)
         check_costs(self.n_steps, self.n_substeps, self.poi_slots, len(self.robots),
                     ev is not None and ev.max_pois is not None, ev is not None)
         check_heat(self.heat, self.pois, self.poi_slots)
@@ -305,8 +296,8 @@ class Scenario(_Strict):
                 raise ValueError(
                     f"robots.{j}.nmpc.dt: must be <= horizon {self.horizon}, got {dt}"
                 )
-        check_energy(self.energy, self.area, self.robots, self.safety_distance,
-                     self.no_fly_zones)  # scenario_energy
+        for section in EXTENSIONS:  # each extension's cross-field checks
+            schema_module(section).check(self)
         return self
 
     # ------------------------------------------------------------------ helpers
@@ -318,7 +309,7 @@ class Scenario(_Strict):
     @property
     def poi_slots(self) -> int:
         """POI slots of the world and the observation: ``M``, or ``M_max`` with events."""
-        ev = self.events
+        ev = getattr(self, "events", None)
         if ev is None:
             return self.pois.count
         return ev.max_pois if ev.max_pois is not None else self.pois.count + len(ev.add)
@@ -332,6 +323,11 @@ class Scenario(_Strict):
     def agent_names(self) -> list[str]:
         """Robot names, scenario order (the PettingZoo agents)."""
         return [r.name for r in self.robots]
+
+
+Scenario = create_model(  # the world's fields, then one section per registered extension
+    "Scenario", __base__=_WorldScenario, __module__=__name__, __doc__=_WorldScenario.__doc__,
+    **{section: schema_module(section).FIELD for section in EXTENSIONS})
 
 
 def list_configs() -> list[str]:

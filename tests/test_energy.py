@@ -288,6 +288,12 @@ def test_the_pettingzoo_api_holds_through_a_death():
     assert 2 in lengths  # uav_2 ran out, the two others went on
 
 
-def test_batteries_need_the_ground_station_in_one_line():
-    with pytest.raises(ValueError, match=r"^energy: batteries need the ground-station heat map"):
-        heatmon_env.parallel_env(CONFIG, **{"communication.heat_map": "consensus"})
+def test_batteries_compose_with_the_heat_consensus():
+    # each agent's own heat estimate, and the batteries' block after it (tests/test_extensions.py
+    # runs every pair of extensions)
+    env = heatmon_env.parallel_env(CONFIG, duration=0.5, info_mode="structured",
+                                   **{"communication.heat_map": "consensus"})
+    obs, infos = env.reset(seed=0)
+    assert env._comms.consensus and "battery" in infos["uav_0"]
+    obs, *_, infos = env.step({})
+    assert infos["uav_0"]["xi_error"].shape == (env.n_pois,)

@@ -157,8 +157,9 @@ class PTFPolicy(Policy):
         self._horizon = float(base.scenario.horizon)
         c = self.config
         self.radius = base.scenario.coverage_radius if c.radius is None else c.radius
-        self.v_max = c.cap(float(team.v_xy_max[j]), uav=bool(team.is_uav[j]))
-        self.v_z_max = float(team.v_z_max[j]) if team.is_uav[j] else 0.0
+        # a robot whose NMPC bounds each component (3 axes) reaches sqrt(2) v_xy_max in the plane
+        self.v_max = c.cap(float(team.v_xy_max[j]), uav=team.plants[j].axes == 3)
+        self.v_z_max = float(team.speed_box[j, 2])
         self.z_ref = float(team.p[j, 2]) if c.z_ref is None else c.z_ref
         if self.width.ndim == 1 and self.width.size != base.n_pois:
             raise ValueError(f"width: needs one value per POI ({base.n_pois}), got"

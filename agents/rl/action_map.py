@@ -63,8 +63,7 @@ class ActionMap:
         """The map of ``agent`` in ``env`` (its limits, ``T_f`` and the env's action mode)."""
         team = env.unwrapped.world.team
         j = env.unwrapped.possible_agents.index(agent)
-        vz = team.v_z_max[j] if team.is_uav[j] else 0.0
-        v_lim = (team.v_xy_max[j], team.v_xy_max[j], vz)
+        v_lim = tuple(team.speed_box[j])
         return cls(env.unwrapped.action_mode, v_lim, env.unwrapped.world.horizon)
 
     def __call__(self, action: Any, position: Any, velocity: Any) -> NDArray[np.float32]:

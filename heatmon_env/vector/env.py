@@ -67,6 +67,9 @@ class BatchHeatMonitoringEnv:
         if pz.scenario.events is not None:
             raise ValueError("events: the batched env does not support POIs that come and go;"
                              " use heatmon_env.parallel_env")
+        if getattr(pz.scenario, "noise", None) is not None:
+            raise ValueError("noise: the batched env does not model measurement noise; use"
+                             " heatmon_env.parallel_env")
         if pz._comms.active:
             raise ValueError("communication: the batched env supports the ground-station heat"
                              " map over the ideal network only")
