@@ -18,10 +18,40 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import ValidationError
 
-__all__ = ["ChargingRule", "charging_rule"]
+from heatmon_env.scenario_parts import NonNegative, Positive, _Strict
+
+from .nmpc.config import located_error
+
+__all__ = ["ChargingRule", "Handover", "charging_rule", "handover_settings"]
 
 F = NDArray[np.float64]
+
+
+class Handover(_Strict):
+    """The policies' charging rule (the scenario's ``energy.handover``, which the world passes
+    through unread): a robot whose energy falls below ``low * capacity`` flies to its
+    nearest station and stays until ``full * capacity``; ``0 <= low < full <= 1``.
+    ``enabled: false`` leaves the return to the energy row alone."""
+
+    enabled: bool = True
+    low: NonNegative = 0.35
+    full: Positive = 0.95
+
+
+def handover_settings(scenario: Any) -> Handover:
+    """The scenario's ``energy.handover`` section, checked (a one-line ``ValueError`` naming
+    the field, ``energy.handover.low: ...``)."""
+    try:
+        h = Handover.model_validate(dict(scenario.energy.handover))
+    except ValidationError as err:
+        raise ValueError(located_error(err, ("energy", "handover"))) from None
+    if not h.full <= 1.0:
+        raise ValueError(f"energy.handover.full: must be in (0, 1] (got {h.full})")
+    if not h.low < h.full:
+        raise ValueError(f"energy.handover.low: must be in [0, full {h.full}) (got {h.low})")
+    return h
 
 
 class ChargingRule:
@@ -36,7 +66,8 @@ class ChargingRule:
     def __init__(self, env: Any) -> None:
         base = env.unwrapped
         e = base.scenario.energy
-        self.low, self.full = float(e.handover.low), float(e.handover.full)
+        h = handover_settings(base.scenario)
+        self.low, self.full = float(h.low), float(h.full)
         self.return_speed = float(e.return_speed)
         self.horizon = float(base.scenario.horizon)
         self.action_mode = base.action_mode
@@ -84,7 +115,7 @@ def _battery(info: dict) -> dict:
 
 def charging_rule(env: Any) -> ChargingRule | None:
     """The rule of ``env``'s scenario, or None without batteries or with it disabled."""
-    e = env.unwrapped.scenario.energy
-    if e is None or not e.handover.enabled:
+    sc = env.unwrapped.scenario
+    if sc.energy is None or not handover_settings(sc).enabled:
         return None
     return ChargingRule(env)

@@ -18,8 +18,7 @@ What is checked (each model's docstring gives its fields' ranges):
   finite float32 and the worst episode's cost a finite float64;
 * times: ``physics_dt`` divides ``control_dt``; ``horizon`` and ``duration`` are at
   least one control period, ``duration`` at most 10^6 s, and the heats' bounds over the
-  episode (:func:`heatmon_env.heat.heat_bounds`) fit float32; an agent's ``nmpc.dt`` is
-  at most the horizon;
+  episode (:func:`heatmon_env.heat.heat_bounds`) fit float32;
 * lengths: per-POI values (heat gains, ``pois.xi0``) scalar or one per POI, ``K1``/``K2``
   scalar or one per axis, POI positions and zone centres ``[x, y]``, starts of 3;
 * places: POIs and random-POI regions inside the area, POIs outside the no-fly zones
@@ -114,13 +113,11 @@ from .scenario_parts import (
     bounded,
 )
 from .scenario_safety import check_barriers
-from .scenario_solver import check_solver_options
 
 __all__ = [
     "Area",
     "Events",
     "HeatGains",
-    "NMPCConfig",
     "NoFlyZone",
     "POIs",
     "RandomPOIs",
@@ -140,41 +137,6 @@ class ScenarioError(ValueError):
     """A scenario field is missing, of the wrong type, or out of its allowed range."""
 
 
-class NMPCConfig(_Strict):
-    """Settings of an agent's NMPC (Sec. III-E); read by ``agents.nmpc``.
-
-    Every float is finite (``_Strict`` refuses NaN and inf).
-    """
-
-    dt: float | None = Field(default=None, gt=0, description="prediction step; default control_dt")
-    k_v: float = Field(default=0.2, ge=0)
-    k_u: float = Field(default=0.0, ge=0)
-    k_omega: float = Field(default=0.0, ge=0)
-    k_r: float = Field(default=0.0, ge=0)
-    k_z: float = Field(default=1.0, ge=0)
-    z_d: float | None = Field(default=None, description="nominal flight height; default start z")
-    acc_continuity: bool = True
-    buffered_halfspace: bool = False
-    planar_halfspace: bool = False
-    r_s: float = Field(default=0.3, gt=0)
-    solver: Literal["ipopt", "sqp", "rti"] = Field(
-        default="rti", description="rti: fixed SQP iterations per period (fastest); sqp: "
-        "CasADi sqpmethod + qpOASES to convergence; ipopt: Ipopt + MUMPS")
-    rti_iterations: int = Field(default=1, ge=1, description="rti: SQP iterations per period")
-    derivatives: Literal["compiled", "casadi"] = Field(
-        default="compiled", description="compiled sweep, or CasADi's AD of the symbolic NLP")
-    max_iter: int = Field(default=100, ge=1)
-    jit: bool = False  # derivatives="casadi" only: compile the whole solver's functions
-    hessian: Literal["exact", "gauss-newton"] | None = None  # None: the solver's default
-    solver_options: dict[str, Any] = {}  # merged into CasADi's; ipopt.* keys go to Ipopt
-
-    @model_validator(mode="after")
-    def _solver_options(self) -> NMPCConfig:
-        # an allow-list: no option that names a program, a file or a library (scenario_solver)
-        self.solver_options = check_solver_options(self.solver_options, self.solver)
-        return self
-
-
 Speed = bounded(0.0, MAX_SPEED, open_low=True)  # [m/s]
 Accel = bounded(0.0, MAX_ACCEL, open_low=True)  # [m/s^2]
 TurnRate = bounded(0.0, MAX_TURN_RATE, open_low=True)  # [rad/s]
@@ -187,7 +149,9 @@ class _RobotBase(_Strict):
     name: str | None = None
     start: Vec
     safety: SafetyConfig = SafetyConfig()
-    nmpc: NMPCConfig = NMPCConfig()
+    #: the agent's NMPC settings: passed through unread (``agents.nmpc.config`` validates
+    #: them when an NMPC acts for the robot)
+    nmpc: dict[str, Any] = Field(default_factory=dict)
 
 
 class UAVConfig(_RobotBase):
@@ -290,12 +254,6 @@ class _WorldScenario(_Strict):
         check_robots(self.robots, self.area, self.no_fly_zones, self.safety_distance)
         check_barriers(self.robots, self.area, self.no_fly_zones, self.physics_dt,
                        self.safety_distance)
-        for j, r in enumerate(self.robots):
-            dt = r.nmpc.dt or self.control_dt
-            if dt > self.horizon:
-                raise ValueError(
-                    f"robots.{j}.nmpc.dt: must be <= horizon {self.horizon}, got {dt}"
-                )
         for section in EXTENSIONS:  # each extension's cross-field checks
             schema_module(section).check(self)
         return self

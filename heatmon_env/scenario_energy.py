@@ -5,7 +5,6 @@ from .ext.energy.schema import (  # noqa: F401
     UAVDrain,
     UGVDrain,
     Station,
-    Handover,
     Energy,
     energy_per_metre,
     layer_gap,

@@ -29,6 +29,7 @@ from matplotlib.patches import Circle
 
 import heatmon_env
 from agents import make_policy
+from agents.charging import handover_settings
 from heatmon_env import load_scenario
 from heatmon_env.energy import ABSENT_POSITION
 from heatmon_env.metrics import compute_metrics
@@ -108,8 +109,9 @@ def _energy(runs: list[dict], sc, out: Path) -> None:
             ch = r["charging"][:, j]
             ax.fill_between(r["t"], 0, e.capacity, where=ch, color=f"C{j}", alpha=0.12, lw=0)
         ax.axhline(e.reserve, color="k", lw=0.8, ls=":", label="reserve")
-        if e.handover.enabled and r["result"]["handover"]:
-            for f in (e.handover.low, e.handover.full):
+        h = handover_settings(sc)
+        if h.enabled and r["result"]["handover"]:
+            for f in (h.low, h.full):
                 ax.axhline(f * e.capacity, color="grey", lw=0.6, ls="--")
         ax.set_ylim(0, e.capacity * 1.05)
         ax.set_ylabel("E [J]")

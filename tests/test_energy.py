@@ -162,7 +162,6 @@ def test_a_robot_that_runs_out_leaves_the_team_and_the_others_go_on(policy):
      "energy.stations.0.position: must lie inside the area [0, 2.5] x [0, 4.5]"),
     ("stations", [], "energy.stations: "),
     ("reserve", 0.5, "energy.reserve: must be > 0.6953"),
-    ("handover", {"low": 0.9, "full": 0.8}, "energy.handover.low: must be in [0, full 0.8)"),
     ("return_speed", 0.9, "energy.return_speed: must be <= robots.0.v_xy_max 0.7 (got 0.9)"),
 ])
 def test_bad_energy_config_is_refused_in_one_line(field, value, message):
@@ -297,3 +296,17 @@ def test_batteries_compose_with_the_heat_consensus():
     assert env._comms.consensus and "battery" in infos["uav_0"]
     obs, *_, infos = env.step({})
     assert infos["uav_0"]["xi_error"].shape == (env.n_pois,)
+
+
+@pytest.mark.parametrize("handover, message", [
+    ({"low": 0.9, "full": 0.8}, "energy.handover.low: must be in [0, full 0.8)"),
+    ({"full": 1.5}, "energy.handover.full: must be in (0, 1] (got 1.5)"),
+    ({"low": float("nan")}, "energy.handover.low: must be a finite number"),
+])
+def test_the_hand_over_is_the_policies_and_refused_by_them_in_one_line(handover, message):
+    from agents.charging import handover_settings
+
+    sc = load_scenario(_one_robot(handover=handover))  # the world passes it through
+    with pytest.raises(ValueError) as err:
+        handover_settings(sc)
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)

@@ -173,7 +173,6 @@ _CAP_LOSES_GAP = ("robots.0.v_xy_max: its planar speed cap 0.955 m/s (sqrt(2) v_
      "energy.layers: must be 'auto' or one [z_lo, z_hi] per UAV (3), got 2"),
     ({"energy.layers": [[0.5, 0.2], [1.15, 1.85], [2.3, 3.0]]},
      "energy.layers: layer 0 must be [z_lo, z_hi] with z_lo <= z_hi"),
-    ({"robots.0.nmpc.z_d": 1.0}, "robots.0.nmpc.z_d: must lie in its altitude layer [0, 0.7]"),
     ({"energy.initial": [60.0, 45.0, 9.0]},
      "energy.initial: robots.2 (uav_2) must start with at least 10.08 J"),
     ({"robots.1.safety.enabled": False}, "robots.1.safety.enabled: must be true with energy.cbf"),
@@ -242,3 +241,12 @@ def test_with_two_stations_a_uav_keeps_to_the_station_whose_safe_set_holds_it(se
     r = run_battery_case(seed, 60)
     assert r.energy_violations == 0 and r.depleted == 0
     assert r.min_margin >= 0.0
+
+
+def test_an_nmpc_height_outside_its_layer_is_refused_by_the_nmpc():
+    from agents.nmpc.config import scenario_settings
+
+    sc = load_scenario(CONFIG, **{"robots.0.nmpc.z_d": 1.0})
+    with pytest.raises(ValueError, match=r"^robots\.0\.nmpc\.z_d: must lie in its altitude"
+                       r" layer \[0, 0\.7\]"):
+        scenario_settings(sc, 0)

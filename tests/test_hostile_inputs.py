@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from agents.nmpc.config import scenario_settings
 import yaml
 
 from heatmon import campaign as cp
@@ -127,9 +129,10 @@ def test_solver_options_from_files_and_arguments_run_no_command(capsys, tmp_path
     ("sqp", {"surprise": 1}, "solver_options.surprise: unknown or not allowed; allowed: beta,"),
 ])
 def test_the_solver_option_allow_list_names_the_key(solver, options, says):
-    with pytest.raises(ScenarioError) as err:
-        load_scenario("single_uav", **{"robots.0.nmpc.solver": solver,
-                                       "robots.0.nmpc.solver_options": options})
+    sc = load_scenario("single_uav", **{"robots.0.nmpc.solver": solver,
+                                        "robots.0.nmpc.solver_options": options})
+    with pytest.raises(ValueError) as err:  # checked by the NMPC, before any solver is built
+        scenario_settings(sc, 0)
     assert says in str(err.value) and str(err.value).startswith("robots.0.nmpc: ")
     assert "\n" not in str(err.value)
 
@@ -137,11 +140,11 @@ def test_the_solver_option_allow_list_names_the_key(solver, options, says):
 def test_allowed_solver_options_are_kept_with_numbers_normalised():
     sc = load_scenario("single_uav", **{"robots.0.nmpc.solver_options": {
         "tol_pr": "1e-7", "max_iter_ls": 4, "qpsol_options": {"printLevel": "none"}}})
-    opts = sc.robots[0].nmpc.solver_options
+    opts = scenario_settings(sc, 0).solver_options
     assert opts == {"tol_pr": 1e-7, "max_iter_ls": 4, "qpsol_options": {"printLevel": "none"}}
     ip = load_scenario("single_uav", **{"robots.0.nmpc.solver": "ipopt",
                                         "robots.0.nmpc.solver_options": {"ipopt.max_cpu_time": 2}})
-    assert ip.robots[0].nmpc.solver_options == {"ipopt.max_cpu_time": 2.0}  # Ipopt: a Number
+    assert scenario_settings(ip, 0).solver_options == {"ipopt.max_cpu_time": 2.0}  # Ipopt: a Number
 
 
 def test_a_python_call_may_trust_its_own_solver_options():

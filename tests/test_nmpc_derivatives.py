@@ -18,7 +18,8 @@ from agents.nmpc import compiled, solvers
 from agents.nmpc.compiled import nlp_library
 from agents.nmpc.derivatives import nlp_functions
 from agents.nmpc.rti import QP_OK
-from heatmon_env.scenario import NMPCConfig, load_scenario
+from agents.nmpc.config import NMPCConfig
+from heatmon_env.scenario import load_scenario
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 CFG = str(CONFIGS / "{}.yaml")

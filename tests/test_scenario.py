@@ -67,8 +67,11 @@ def test_paper_parameters_single_uav():
     r = sc.robots[0]
     assert (sc.area.lx, sc.area.ly, sc.area.lz) == (2.5, 4.5, 3.0)
     assert (r.a_max, r.v_xy_max, r.K1, r.K2) == (2.0, 0.7, 50.0, 10.0)
-    assert (r.nmpc.k_z, r.nmpc.k_v, r.nmpc.k_u, r.nmpc.k_r) == (1.0, 0.2, 0.0, 0.0)
-    assert r.nmpc.acc_continuity
+    from agents.nmpc.config import scenario_settings
+
+    c = scenario_settings(sc, 0)  # the NMPC's section, passed through by the world
+    assert (c.k_z, c.k_v, c.k_u, c.k_r) == (1.0, 0.2, 0.0, 0.0)
+    assert c.acc_continuity
     h = sc.heat
     assert (h.sigma_min, h.sigma_max, h.k_r, h.k_d, h.k_sigma) == (0.1, 0.5, 1.0, 1.0, 0.314)
     assert sc.pois.xi0 == 5.0 and sc.duration == 150.0 and sc.pois.count == 5

@@ -63,8 +63,6 @@ NON_FINITE = [  # one probe per class of number field
      "robots.0.safety.boundary_margin: must be a finite number >= 0 (got inf)"),
     ("single_uav", {"robots.0.safety.collision_sharing": NAN},
      "robots.0.safety.collision_sharing: must be a finite number >= 1 (got nan)"),
-    ("single_uav", {"robots.0.nmpc.k_v": NAN},
-     "robots.0.nmpc.k_v: must be a finite number (got nan)"),
     ("single_uav_nofly", {"no_fly_zones.0.radius": INF},
      "no_fly_zones.0.radius: must be a finite number > 0 and <= 100000 (got inf)"),
     ("single_uav_nofly", {"no_fly_zones.0.center": [NAN, 4.0]},
@@ -115,7 +113,6 @@ OUT_OF_RANGE = [
     ("single_uav", {"robots.0.a_max": True},
      "robots.0.a_max: must be a finite number > 0 and <= 10000 (got True)"),
     ("campaign_scenario", {"pois.random.count": 0}, "pois.random.count: must be >= 1 (got 0)"),
-    ("single_uav", {"robots.0.nmpc.dt": 2.0}, "robots.0.nmpc.dt: must be <= horizon 1.5, got 2.0"),
     ("single_uav", {"robots.0.kind": "boat"},
      "robots.0.kind: must be one of 'uav', 'ugv' (got 'boat')"),
     ("single_uav", {"area.lx": NAN, "duration": INF},
@@ -430,3 +427,17 @@ def test_invalid_action_option_is_checked():
         heatmon_env.parallel_env("single_uav", invalid_action="ignore")
     aec = heatmon_env.env("single_uav", invalid_action="hold", duration=1.0)
     assert aec.unwrapped.invalid_action == "hold"
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"robots.0.nmpc.k_v": NAN}, "robots.0.nmpc.k_v: must be a finite number (got nan)"),
+    ({"robots.0.nmpc.dt": 2.0}, "robots.0.nmpc.dt: must be <= horizon 1.5, got 2.0"),
+    ({"robots.0.nmpc.k_vv": 1.0}, "robots.0.nmpc.k_vv: unknown key"),
+])
+def test_nmpc_settings_pass_the_world_and_are_refused_by_the_nmpc_in_one_line(change, message):
+    from agents.nmpc.config import scenario_settings
+
+    sc = load_scenario("single_uav", **change)  # the world passes the section through
+    with pytest.raises(ValueError) as err:
+        scenario_settings(sc, 0)
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)

@@ -5,6 +5,8 @@ own reference curve. The parts, in the order a problem is made:
 
 * :mod:`~agents.nmpc.structure` -- :class:`ProblemStructure`, what fixes the NLP's
   symbols, from the scenario, the robot and its ``nmpc`` settings;
+* :mod:`~agents.nmpc.config` -- :class:`NMPCConfig`, the settings, and an agent's from
+  its scenario's ``nmpc:`` section (passed through by the world unread);
 * :mod:`~agents.nmpc.formulation` -- decision variables, parameter layout, the cost
   terms and constraints, one function per equation;
 * :mod:`~agents.nmpc.solvers` -- solver options, ``sqpmethod``/``ipopt`` construction,
@@ -16,6 +18,7 @@ own reference curve. The parts, in the order a problem is made:
 See ``docs/nmpc.md`` for the formulation as implemented.
 """
 
+from .config import NMPCConfig, scenario_settings
 from .formulation import COST_TERMS, SLACK_L1, SLACK_L2, Formulation, formulate
 from .policy import NMPCPolicy
 from .solvers import Problem, build_problem, clear_cache, jit_cache_dir, solver_options
@@ -44,7 +47,9 @@ __all__ = [
     "clear_cache",
     "formulate",
     "jit_cache_dir",
+    "NMPCConfig",
     "nmpc_config",
+    "scenario_settings",
     "options_key",
     "problem_structure",
     "solver_options",

@@ -18,13 +18,13 @@ from numpy.typing import NDArray
 from heatmon_env import bezier
 from heatmon_env.info import AgentInfo
 from heatmon_env.info_arrays import others_array
-from heatmon_env.scenario import NMPCConfig
 from heatmon_env.scenario_solver import check_solver_options
 
 from ..base import Policy, SolverStats, register_policy
 from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_speed
 from ..validation import validate_options
 from .calls import BufferedCall
+from .config import NMPCConfig, scenario_settings
 from .formulation import COST_TERMS, control_points
 from .rti import QP_OK
 from .solvers import ACCEPTED_STATUSES, Problem, build_problem, quiet_stdout
@@ -87,7 +87,7 @@ class NMPCPolicy(Policy):
 
     ## Arguments
     **options
-        Any field of :class:`heatmon_env.scenario.NMPCConfig` (``dt, k_v, k_u, k_omega,
+        Any field of :class:`agents.nmpc.config.NMPCConfig` (``dt, k_v, k_u, k_omega,
         k_r, k_z, z_d, acc_continuity, buffered_halfspace, planar_halfspace, r_s,
         solver, rti_iterations, derivatives, max_iter, jit, hessian, solver_options``),
         overriding the agent's
@@ -150,7 +150,7 @@ class NMPCPolicy(Policy):
         names = list(sc.agent_names)
         if agent not in names:
             raise ValueError(f"agent: must be one of {names}, got {agent!r}")
-        self.config = nmpc_config(sc.robots[names.index(agent)].nmpc, self.options)
+        self.config = nmpc_config(scenario_settings(sc, names.index(agent)), self.options)
         st = problem_structure(sc, agent, self.config)
         if self._trusted:
             st = dataclasses.replace(st, solver_options=options_key(

@@ -1,7 +1,7 @@
 """The structure of one agent's NMPC problem: everything that fixes the NLP's symbols.
 
 A :class:`ProblemStructure` is built from the scenario, the agent's robot and its
-:class:`heatmon_env.scenario.NMPCConfig`; it is the key of the problem cache, so agents
+:class:`agents.nmpc.config.NMPCConfig`; it is the key of the problem cache, so agents
 (and episodes) with equal structures share one built problem and differ only in the
 parameters (state, heats, POI centres, the others' curves).
 """
@@ -17,8 +17,10 @@ import numpy as np
 
 from pydantic import ValidationError
 
-from heatmon_env.scenario import NMPCConfig, Scenario
+from heatmon_env.scenario import Scenario
 from heatmon_env.scenario_checks import format_error
+
+from .config import NMPCConfig
 
 __all__ = ["DEFAULT_HESSIAN", "ProblemStructure", "nmpc_config", "options_key",
            "problem_structure"]

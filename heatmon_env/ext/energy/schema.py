@@ -27,7 +27,8 @@ flight home at ``return_speed`` ``v_r``. Layout::
       return_speed: 0.5       # v_r [m/s]
       cbf: true
       gamma: 1.0              # class-K gain of the energy row (cubic)
-      handover: {low: 0.35, full: 0.95}   # the policies' charging rule (fractions)
+      handover: {low: 0.35, full: 0.95}   # the policies' charging rule, read by
+                                          # agents.charging (the world passes it on)
       layers: auto            # or one altitude layer [z_lo, z_hi] per UAV (energy row on)
       stations: [{position: [x, y], radius: r}]
 
@@ -42,7 +43,7 @@ settings under which that promise could not be kept.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
@@ -59,7 +60,7 @@ from .limits import (
 )
 from ...scenario_parts import NonNegative, Positive, PositiveOrList, Vec, _Strict
 
-__all__ = ["DELTA_FRACTION", "Energy", "Handover", "Station", "UAVDrain", "UGVDrain",
+__all__ = ["DELTA_FRACTION", "Energy", "Station", "UAVDrain", "UGVDrain",
            "check_energy", "energy_per_metre", "layer_gap", "uav_layers"]
 
 
@@ -91,16 +92,6 @@ class Station(_Strict):
         return v
 
 
-class Handover(_Strict):
-    """The policies' charging rule: a robot whose energy falls below ``low * capacity``
-    flies to its nearest station and stays until ``full * capacity``; ``0 <= low < full
-    <= 1``. ``enabled: false`` leaves the return to the energy row alone."""
-
-    enabled: bool = True
-    low: NonNegative = 0.35
-    full: Positive = 0.95
-
-
 class Energy(_Strict):
     """Batteries and charging stations (see the module docstring for the layout).
 
@@ -119,7 +110,8 @@ class Energy(_Strict):
     return_speed: Positive = 0.5
     cbf: bool = True
     gamma: Positive = 1.0
-    handover: Handover = Handover()
+    #: the policies' charging hand-over: passed through unread (``agents.charging``)
+    handover: dict[str, Any] = Field(default_factory=dict)
     layers: Literal["auto"] | list[Vec] = "auto"
     stations: list[Station] = Field(min_length=1)
 
@@ -222,11 +214,6 @@ def check_energy(e: Energy | None, area, robots, safety_distance: float = 0.5,
     for v in init:
         if v > e.capacity:
             raise ValueError(f"energy.initial: must be in (0, capacity {e.capacity}] (got {v})")
-    h = e.handover
-    if not h.full <= 1.0:
-        raise ValueError(f"energy.handover.full: must be in (0, 1] (got {h.full})")
-    if not h.low < h.full:
-        raise ValueError(f"energy.handover.low: must be in [0, full {h.full}) (got {h.low})")
     if not e.reserve < e.capacity:
         raise ValueError(f"energy.reserve: must be in [0, capacity {e.capacity}) (got {e.reserve})")
     if e.cbf:
@@ -298,9 +285,6 @@ def _check_barrier(e: Energy, area, robots, safety_distance: float, zones) -> No
         if r.kind != "uav":
             continue
         lo, hi = layers[j]
-        if r.nmpc.z_d is not None and not lo - 1e-9 <= r.nmpc.z_d <= hi + 1e-9:
-            raise ValueError(f"robots.{j}.nmpc.z_d: must lie in its altitude layer [{lo:.4g},"
-                             f" {hi:.4g}] with energy.cbf (energy.layers), got {r.nmpc.z_d}")
         env = min(speed_envelope(r.a_max, em, d.c_v, rad) for rad in radii)
         cap = speed_cap(r.v_xy_max, env)
         if not radial_gap_rate(cap, em, d.p_hover, d.c_v) > 0:
