@@ -56,11 +56,14 @@ class HeatMonitoringEnv(ParallelEnv):
     current position, :func:`heatmon_env.bezier.hold`) and counts it in
     ``infos[agent]["invalid_actions"]`` (this episode's invalid actions of the agent, in
     the infos of every ``step``). An action for an unknown agent is always refused; one for
-    an agent that has left the team (batteries) is dropped and counted (:mod:`.energy_env`).
+    an agent that has left the team (batteries) is dropped and counted
+    (:mod:`heatmon_env.ext.energy.extension`).
 
     ## Observation space
-    ``Box(9 + 3 M + 15 (N - 1),)`` float32 (``+ N`` with batteries, :mod:`.energy_env`),
-    every entry bounded. For agent j, in order:
+    ``Box(9 + 3 M + 15 (N - 1),)`` float32 (``+ N`` with batteries,
+    :mod:`heatmon_env.ext.energy.extension`), every entry bounded; ``env.observation_layout``
+    names its blocks and fields (:class:`heatmon_env.observation.ObservationLayout`:
+    ``layout.columns("pois", "xi")``). For agent j, in order:
 
     * own state: ``p`` (3), ``v`` (3, bounded by :func:`.velocity_bound`), ``cos theta``,
       ``sin theta``, ``t / T`` (9);
@@ -96,7 +99,7 @@ class HeatMonitoringEnv(ParallelEnv):
     counts from the step it appears to the step it is removed (empty slots weigh 0).
 
     ## Episode end
-    Termination only of a robot whose battery runs out (:mod:`.energy_env`). Truncation
+    Termination only of a robot whose battery runs out (batteries). Truncation
     after ``duration / control_dt`` steps (``max_cycles``); agents are removed in the step
     they finish. POI events never end an episode. Once no agent is left, ``step({})``
     returns five empty dicts (as PettingZoo's own environments do, and SuperSuit's
@@ -180,8 +183,7 @@ class HeatMonitoringEnv(ParallelEnv):
         self._hi = np.array([a.lx, a.ly, a.lz])
         p, hg = sc.pois, sc.heat
         xi0 = p.xi0 if p.positions is not None else p.random.xi0  # values, or their range
-        if self._events:
-            xi0 = np.r_[xi0, [a.xi0 for a in sc.events.add]]
+        xi0 = np.r_[xi0, [a.xi0 for a in sc.events.add]] if self._events else xi0
         xi_lo, xi_hi = heat_bounds(xi0, hg.k_r, hg.k_d, sc.duration)
         self.heat_bounds = (xi_lo, xi_hi)  # every heat of the episode lies within
         self.velocity_bound = vb = velocity_bound(sc)  # (3,) [m/s], every robot's

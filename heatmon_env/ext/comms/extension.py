@@ -4,8 +4,9 @@
 :class:`HeatMonitoringEnv` holds one :class:`Comms` (``env._comms``; the section always
 exists). After every ``World.step`` its :meth:`Comms.after_period` runs (broadcast,
 delivery, the agents' heat estimates); building the observations and ``infos`` the env asks
-:meth:`Comms.tell` and :meth:`Comms.infos` for each agent's view. With the paper's setting (``heat_map: ground_station`` over the ideal
-network, :attr:`scenario_comms.Communication.ideal`) none of that machinery runs: the
+:meth:`Comms.tell` and :meth:`Comms.infos` for each agent's view. With the paper's
+setting (``heat_map: ground_station`` over the ideal network,
+:attr:`heatmon_env.ext.comms.schema.Communication.ideal`) none of that machinery runs: the
 views are the world's, computed as before, plus the message ages of
 :class:`heatmon_env.info.OtherAgentInfo` (a curve issued one period earlier, a position of
 now) and a zero ``xi_error``.
