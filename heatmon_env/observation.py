@@ -14,6 +14,7 @@ world's layout as one gather (for the batched env, which runs it without extensi
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -124,67 +125,77 @@ class ObservationLayout:
               for b in self.blocks.values()]
         return np.concatenate(lo).astype(np.float32), np.concatenate(hi).astype(np.float32)
 
-    def assemble(self, values: dict[str, dict[str, NDArray[np.float64]]], n: int
-                 ) -> NDArray[np.float64]:
-        """Every agent's observation (n, size) from ``values[block][field]``, each
-        (n, items, width) or (n, width) for a one-item block; a missing field is 0."""
-        parts = []
-        for b in self.blocks.values():
-            got = values.get(b.name, {})
-            cols = []
-            for f, (lo, _) in b.fields.items():
-                v = got.get(f)
-                shape = (n, b.items, len(lo))
-                cols.append(np.zeros(shape) if v is None else np.reshape(v, shape))
-            parts.append(np.concatenate(cols, axis=2).reshape(n, -1))
-        return np.concatenate(parts, axis=1)
+    def world_columns(self) -> NDArray[np.int64] | slice:
+        """The entries of the world's fields (:func:`world_layout`) in the order of the
+        gather :func:`observation_index` (a slice when no extension added a field to them)."""
+        cols = [self.columns(b, f) for b, fs in _WORLD_FIELDS.items() for f in fs]
+        per_block, at = [], 0
+        for b, fs in _WORLD_FIELDS.items():
+            per_block.append(np.concatenate(cols[at:at + len(fs)], axis=1).ravel())
+            at += len(fs)
+        out = np.concatenate(per_block)
+        if np.array_equal(out, np.arange(out.size)):
+            return slice(0, out.size)
+        return out
 
 
-@dataclass
 class View:
-    """What each agent j is told now (row j of every array); the world's truth at first.
+    """What each agent j is told now, the world's truth at first; the extensions' ``tell``
+    hooks change it in place.
 
-    ``p`` (N, 3): its own measured position; ``v`` (N, 3), ``theta`` (N,): its own
-    velocity and heading; ``known_p`` (N, N, 3), ``known_cp`` (N, N, 4, 3): the positions
-    and last curves it knows of every robot (its own row unused); ``xi`` (N, M): the heats
-    it is told; ``poi_xy`` (M, 2); ``hidden_pois`` (M,): POI slots shown as zeros (empty
-    slots), or None; ``t_frac``: ``t / T``; ``others`` (N, N - 1): the other robots of each
-    agent, scenario order.
+    Row j of each array is agent j's: ``known_p`` (N, N, 3) the positions it knows of every
+    robot (``known_p[j, j]`` its own measured position, from which its observation's relative
+    entries are taken), ``known_cp`` (N, N, 4, 3) the last curves it knows, ``xi`` (N, M) the
+    heats it is told. They are views into one source matrix (a row per agent), from which the
+    world's blocks are gathered at once. ``others`` (N, N - 1): the other robots of each
+    agent, scenario order; ``hidden_pois`` (M,): POI slots shown as zeros, or None.
     """
 
-    p: NDArray[np.float64]
-    v: NDArray[np.float64]
-    theta: NDArray[np.float64]
-    known_p: NDArray[np.float64]
-    known_cp: NDArray[np.float64]
-    xi: NDArray[np.float64]
-    poi_xy: NDArray[np.float64]
-    t_frac: float
-    others: NDArray[np.int64]
-    hidden_pois: NDArray[np.bool_] | None = None
+    def __init__(self, src: NDArray[np.float64], n: int, m: int,
+                 others: NDArray[np.int64]) -> None:
+        self.src = np.empty((n, src.size))
+        self.src[:] = src
+        at = _offsets(n, m)
+        self.known_p = self.src[:, :3 * n].reshape(n, n, 3)
+        self.known_cp = self.src[:, at["cp"]:at["cp"] + 12 * n].reshape(n, n, 4, 3)
+        self.xi = self.src[:, at["xi"]:at["xi"] + m]
+        self.others = others
+        self.hidden_pois: NDArray[np.bool_] | None = None
+        self._diag = np.arange(n)
 
     @classmethod
     def of_world(cls, world: Any, t_frac: float, others: NDArray[np.int64]) -> View:
         """The world's truth, told to every agent."""
-        team, n = world.team, world.n
-        return cls(p=team.p.copy(), v=team.v.copy(), theta=team.theta.copy(),
-                   known_p=np.broadcast_to(team.p, (n, n, 3)).copy(),
-                   known_cp=np.broadcast_to(world.control_points, (n, n, 4, 3)).copy(),
-                   xi=np.broadcast_to(world.xi, (n, world.m)).copy(),
-                   poi_xy=world.poi_xy.copy(), t_frac=t_frac, others=others)
+        team = world.team
+        th = team.theta
+        src = np.concatenate([team.p.ravel(), team.v.ravel(), np.cos(th), np.sin(th),
+                              [t_frac], world.poi_xy.ravel(), world.xi,
+                              world.control_points.ravel(), [0.0]])
+        return cls(src, world.n, world.m, others)
 
-    def blocks(self) -> dict[str, dict[str, NDArray[np.float64]]]:
-        """The world's blocks of every agent's observation (:func:`world_layout`)."""
-        n = len(self.p)
-        rows = np.arange(n)[:, None]
-        p = self.p
-        own = {"p": p, "v": self.v, "cos": np.cos(self.theta), "sin": np.sin(self.theta),
-               "t": np.full(n, self.t_frac)}
-        pois = {"mu": self.poi_xy[None, :, :] - p[:, None, :2], "xi": self.xi}
-        o = self.others
-        others = {"p": self.known_p[rows, o] - p[:, None, :],
-                  "cp": (self.known_cp[rows, o] - p[:, None, None, :]).reshape(n, -1, 12)}
-        return {"own": own, "pois": pois, "others": others}
+    @property
+    def p(self) -> NDArray[np.float64]:
+        """Each agent's own measured position, (N, 3) (a copy; write ``known_p[j, j]``)."""
+        return self.known_p[self._diag, self._diag]
+
+    def world_blocks(self, plus: NDArray[np.int64], minus: NDArray[np.int64]
+                     ) -> NDArray[np.float64]:
+        """The world's fields of every agent's observation, (N, entries), one gather."""
+        rows = self._diag[:, None]
+        return self.src[rows, plus] - self.src[rows, minus]
+
+
+@functools.lru_cache(maxsize=64)
+def _offsets(n: int, m: int) -> dict[str, int]:
+    """Where each part of the source vector of :func:`observation_index` starts."""
+    mu = 8 * n + 1
+    return {"p": 0, "v": 3 * n, "cos": 6 * n, "sin": 7 * n, "t": 8 * n, "mu": mu,
+            "xi": mu + 2 * m, "cp": mu + 3 * m, "zero": mu + 3 * m + 12 * n}
+
+
+#: the world's fields of each block, in the order of :func:`observation_index`
+_WORLD_FIELDS = {"own": ("p", "v", "cos", "sin", "t"), "pois": ("mu", "xi"),
+                 "others": ("p", "cp")}
 
 
 def world_layout(n: int, m: int, area: Any, velocity: NDArray[np.float64],
@@ -215,11 +226,9 @@ def observation_index(n: int, m: int, mask: bool = False
     cos theta (N), sin theta (N), t / T, mu (2 M), xi (M), control points (12 N), 0]``
     and, with ``mask`` (events), the POI mask ``(M)`` after the 0.
     """
-    P, V, C, S, T = 0, 3 * n, 6 * n, 7 * n, 8 * n
-    MU = 8 * n + 1
-    XI = MU + 2 * m
-    CP = XI + m
-    Z = CP + 12 * n
+    at = _offsets(n, m)
+    P, V, C, S, T = at["p"], at["v"], at["cos"], at["sin"], at["t"]
+    MU, XI, CP, Z = at["mu"], at["xi"], at["cp"], at["zero"]
     plus, minus = [], []
     for j in range(n):
         pl = [P + 3 * j + d for d in range(3)] + [V + 3 * j + d for d in range(3)]

@@ -193,6 +193,9 @@ class HeatMonitoringEnv(ParallelEnv):
             ext.observation(self.observation_layout)
         self._obs_lo, self._obs_hi = self.observation_layout.bounds()
         self._poi_cols = self.observation_layout.columns("pois")  # (m, fields)
+        # the world's fields in one gather, written to their columns of the layout
+        self._gather_plus, self._gather_minus = observation_index(n, m)
+        self._world_cols = self.observation_layout.world_columns()
         # PettingZoo's dict attributes, read by wrappers (skrl's) that do not call the methods
         self.observation_spaces: dict[str, spaces.Box] = {
             ag: spaces.Box(self._obs_lo, self._obs_hi, dtype=np.float32)
@@ -360,10 +363,11 @@ class HeatMonitoringEnv(ParallelEnv):
         view = View.of_world(w, tfrac, self._others_idx)
         for ext in self._extensions:
             ext.tell(view)
-        blocks = view.blocks()
+        obs64 = np.zeros((self.n_agents, self._obs_lo.size))
+        obs64[:, self._world_cols] = view.world_blocks(self._gather_plus, self._gather_minus)
         for ext in self._extensions:
-            ext.observe(blocks, view)
-        all_obs = self.observation_layout.assemble(blocks, self.n_agents).astype(np.float32)
+            ext.observe(obs64, view)
+        all_obs = obs64.astype(np.float32)
         hidden = view.hidden_pois
         empty = self._poi_cols[hidden].ravel() if hidden is not None else None  # zeros
         self._obs_clips += clip_to_box(all_obs, self._obs_lo, self._obs_hi, empty)

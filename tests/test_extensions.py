@@ -11,7 +11,6 @@ from pettingzoo.test import parallel_api_test
 
 import heatmon_env
 from heatmon_env.ext.registry import EXTENSIONS, extension_classes
-from heatmon_env.observation import ObservationLayout
 from heatmon_env.scenario import load_scenario, read_yaml_mapping
 from heatmon_env.config_files import packaged_config
 
@@ -97,15 +96,17 @@ def test_the_layout_names_every_entry_once():
         lay.add_block("own")
 
 
-def test_a_layout_assembles_missing_fields_as_zeros():
-    lay = ObservationLayout()
-    lay.add_block("a", 2)
-    lay.add_field("a", "x", [0, 0], [1, 1])
-    lay.add_field("a", "y", 0, 1)
-    out = lay.assemble({"a": {"x": np.ones((3, 2, 2))}}, 3)
-    np.testing.assert_array_equal(out, np.tile([1, 1, 0, 1, 1, 0], (3, 1)))
+def test_the_world_fields_skip_the_fields_extensions_add():
+    plain = heatmon_env.parallel_env("three_uav_kd1").observation_layout
+    assert plain.world_columns() == slice(0, plain.size)
+    lay = heatmon_env.parallel_env(_scenario(("events", "energy"))).observation_layout
+    cols = lay.world_columns()
+    present = lay.columns("pois", "present").ravel()
+    energy = lay.columns("energy").ravel()
+    assert not set(cols) & (set(present) | set(energy))
+    assert sorted(set(cols) | set(present) | set(energy)) == list(range(lay.size))
     lo, hi = lay.bounds()
-    assert lo.dtype == np.float32 and hi.tolist() == [1.0] * 6
+    assert lo.dtype == np.float32 and hi[present].tolist() == [1.0] * 6
 
 
 def test_the_registry_lists_each_folder_once():

@@ -83,8 +83,9 @@ class Extension:
     def tell(self, view: Any) -> None:
         """Change what each agent is told (``view``, in place)."""
 
-    def observe(self, obs: Any, view: Any) -> None:
-        """Fill this extension's blocks of ``obs`` (:class:`~heatmon_env.observation.Blocks`)."""
+    def observe(self, obs: NDArray[np.float64], view: Any) -> None:
+        """Fill this extension's entries of every agent's observation ``obs`` (N, size), in
+        place; ``self.env.observation_layout.columns(block, field)`` names them."""
 
     def infos(self, infos: dict[str, dict], view: Any) -> None:
         """Add or change entries of ``infos[agent]``."""

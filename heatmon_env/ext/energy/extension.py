@@ -57,6 +57,7 @@ class EnergyExtension(Extension):
         self.battery = env.world.battery
         self.n = env.world.n
         self.ignored = np.zeros(self.n, int)  # actions given for absent agents, this episode
+        self._cols: tuple | None = None  # its columns of the layout, on first use
 
     def observation(self, layout: Any) -> None:
         """The block ``energy``: the own energy fraction, then a presence bit per other."""
@@ -64,14 +65,19 @@ class EnergyExtension(Extension):
         layout.add_field("energy", "fraction", 0.0, 1.0)
         layout.add_field("energy", "present", [0.0] * (self.n - 1), [1.0] * (self.n - 1))
 
-    def observe(self, obs: dict[str, dict[str, NDArray[np.float64]]], view: Any) -> None:
+    def observe(self, obs: NDArray[np.float64], view: Any) -> None:
         """An absent other robot's entries are zeros; the energy block."""
         b = self.battery
+        if self._cols is None:
+            lay = self.env.observation_layout
+            self._cols = (lay.columns("others"), lay.columns("energy", "fraction")[0, 0],
+                          lay.columns("energy", "present")[0])
+        others, fraction, present = self._cols
         seen = b.present[view.others]  # (N, N - 1)
         if not seen.all():
-            for k, val in obs["others"].items():
-                obs["others"][k] = val * seen[:, :, None]
-        obs["energy"] = {"fraction": b.E / b.capacity, "present": seen}
+            obs[:, others] *= seen[:, :, None]
+        obs[:, fraction] = b.E / b.capacity
+        obs[:, present] = seen
 
     def infos(self, infos: dict[str, dict], view: Any) -> None:
         """Add ``infos[agent]["battery"]`` (:class:`BatteryInfo`)."""

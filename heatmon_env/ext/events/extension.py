@@ -29,6 +29,7 @@ class EventsExtension(Extension):
     def __init__(self, env: Any) -> None:
         super().__init__(env)
         self._ids = env.world.poi_ids.copy()
+        self._cols: NDArray[np.int64] | None = None  # its columns of the layout
 
     def observation(self, layout: Any) -> None:
         layout.add_field("pois", "present", 0.0, 1.0)
@@ -50,9 +51,10 @@ class EventsExtension(Extension):
     def tell(self, view: Any) -> None:
         view.hidden_pois = ~self.env.world.poi_active
 
-    def observe(self, obs: dict[str, dict[str, NDArray[np.float64]]], view: Any) -> None:
-        act = self.env.world.poi_active.astype(float)
-        obs["pois"]["present"] = np.broadcast_to(act, (len(view.p), act.size))
+    def observe(self, obs: NDArray[np.float64], view: Any) -> None:
+        if self._cols is None:
+            self._cols = self.env.observation_layout.columns("pois", "present")[:, 0]
+        obs[:, self._cols] = self.env.world.poi_active
 
 
 EXTENSION = EventsExtension

@@ -50,9 +50,10 @@ class NoiseExtension(Extension):
         self._told = None
 
     def tell(self, view: Any) -> None:
-        n, rng = len(view.p), self.rng
-        if self.std_p > 0:
-            view.p += self.std_p * rng.standard_normal((n, 3)) * self._axes
+        n, rng = len(view.others), self.rng
+        if self.std_p > 0:  # its own row of the positions it knows: its measurement
+            d = np.arange(n)
+            view.known_p[d, d] += self.std_p * rng.standard_normal((n, 3)) * self._axes
         if self.std_xi > 0:
             view.xi += self.std_xi * rng.standard_normal(view.xi.shape)
         if self.std_cp > 0:
@@ -64,9 +65,10 @@ class NoiseExtension(Extension):
         """The same noisy values in ``infos``: ``position``, ``xi``, the others' curves."""
         env = self.env
         names = env.possible_agents
+        own = view.p
         for ag, info in infos.items():
             j = env._index[ag]
-            info["position"] = view.p[j].copy()
+            info["position"] = own[j]
             xi = view.xi[j].copy()
             xi.flags.writeable = False
             info["xi"] = xi
