@@ -78,7 +78,7 @@ class World:
         # only UAVs: the whole period is one fused function (safety layer included; a
         # period in which some QP needs OSQP is repeated step by step), built on first use
         self.battery = Battery.of(scenario, self.team, self.safety)  # energy: step by step
-        self._fused = self.team.ugv.size == 0 and self.battery is None
+        self._fused = self.team.symbolic and self.battery is None  # every plant symbolic
         self._period_fn: BufferedFunction | None = None
         self._tail = np.zeros(9 * self.m)
         self._b0, self._b1, self._b2 = reference_weights(self.n_sub, self.dt, self.horizon)
