@@ -60,24 +60,21 @@ class HeatMonitoringEnv(ParallelEnv):
     (:mod:`heatmon_env.ext.energy.extension`).
 
     ## Observation space
-    ``Box(9 + 3 M + 15 (N - 1),)`` float32 (``+ N`` with batteries,
-    :mod:`heatmon_env.ext.energy.extension`), every entry bounded; ``env.observation_layout``
-    names its blocks and fields (:class:`heatmon_env.observation.ObservationLayout`:
+    ``Box(9 + 3 M + 15 (N - 1),)`` float32, every entry bounded, in named blocks
+    (``env.observation_layout``, :class:`heatmon_env.observation.ObservationLayout`:
     ``layout.columns("pois", "xi")``). For agent j, in order:
 
-    * own state: ``p`` (3), ``v`` (3, bounded by :func:`.velocity_bound`), ``cos theta``,
+    * ``own``: ``p`` (3), ``v`` (3, bounded by :func:`.velocity_bound`), ``cos theta``,
       ``sin theta``, ``t / T`` (9);
-    * per POI i: ``mu_i - Pi p`` (2), ``xi_i`` (1) (the agent's estimate under consensus);
-    * per other agent r (scenario order): ``p_r - p`` (3) and its last received control
-      points relative to ``p`` (12) (``communication:``, :mod:`heatmon_env.comms`).
+    * ``pois``, per POI i: ``mu_i - Pi p`` (2), ``xi_i`` (1) (its estimate under consensus);
+    * ``others``, per other agent r (scenario order): ``p_r - p`` (3) and its last received
+      control points relative to ``p`` (12) (``communication:``, :mod:`heatmon_env.ext.comms`);
+      then the extensions' blocks (batteries: ``energy``, N entries).
 
-    With an ``events:`` section (POIs added, moved, removed during the episode,
-    :mod:`heatmon_env.scenario_events`) the POI block covers ``M_max`` slots
-    (``events.max_pois``) and each slot gets a mask bit: ``Box(9 + 4 M_max + 15 (N - 1),)``,
-    per slot ``mu_i - Pi p`` (2), ``xi_i`` (1), ``1`` if it holds a POI (1); an empty slot is
-    four zeros. The bounds stay those of the whole episode. A moving POI's ``mu_i`` is its
-    place on the path at the observation's time. Without events the layout above is kept
-    exactly.
+    With ``events:`` (POIs added, moved, removed, :mod:`heatmon_env.ext.events`) the POI block
+    covers ``M_max`` slots (``events.max_pois``), each with a presence bit after its three
+    entries: ``Box(9 + 4 M_max + 15 (N - 1),)``; an empty slot is four zeros, the bounds are
+    the whole episode's, a moving POI's ``mu_i`` is its place at the observation's time.
 
     An entry outside the Box (a robot out of the area) is clipped to it and counted in
     ``infos[agent]["observation_clips"]`` (this episode's observations with a clipped entry).
@@ -193,7 +190,6 @@ class HeatMonitoringEnv(ParallelEnv):
             ext.observation(self.observation_layout)
         self._obs_lo, self._obs_hi = self.observation_layout.bounds()
         self._poi_cols = self.observation_layout.columns("pois")  # (m, fields)
-        # the world's fields in one gather, written to their columns of the layout
         self._gather_plus, self._gather_minus = observation_index(n, m)
         self._world_cols = self.observation_layout.world_columns()
         # PettingZoo's dict attributes, read by wrappers (skrl's) that do not call the methods
