@@ -1,18 +1,18 @@
-"""Moved to :mod:`heatmon_env.ext.energy.battery` (the extension's folder); these names are re-exported
-here for code that imports them from the old place."""
+"""Moved to :mod:`heatmon_env.ext.energy.battery` (the extension's folder); these names are
+re-exported here for code that imports them from the old place."""
 
 from .ext.energy.battery import (  # noqa: F401
     ABSENT_POSITION,
-    uav_drain,
-    ugv_drain,
+    Battery,
     charge,
     in_station,
-    _uav_spend,
-    _ugv_spend,
-    _DRAIN,
-    Battery,
     mask_absent,
     period_hooks,
+    uav_drain,
+    ugv_drain,
+    _DRAIN,
     _NoPeriod,
     _Period,
+    _uav_spend,
+    _ugv_spend,
 )

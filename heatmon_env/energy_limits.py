@@ -1,21 +1,21 @@
-"""Moved to :mod:`heatmon_env.ext.energy.limits` (the extension's folder); these names are re-exported
-here for code that imports them from the old place."""
+"""Moved to :mod:`heatmon_env.ext.energy.limits` (the extension's folder); these names are
+re-exported here for code that imports them from the old place."""
 
 from .ext.energy.limits import (  # noqa: F401
-    DELTA_FRACTION,
     ALPHA_FRACTION,
+    DELTA_FRACTION,
     LAYER_CLEARANCE,
     SPEED_CAP_FRACTION,
     SPEED_GAIN,
-    _SPEED_STEP,
-    _SPEED_MAX,
     alpha,
+    altitude_layers,
+    layer_thickness,
+    radial_gap_rate,
     rho_min,
     smoothed_edge,
-    start_energy,
-    speed_envelope,
     speed_cap,
-    radial_gap_rate,
-    layer_thickness,
-    altitude_layers,
+    speed_envelope,
+    start_energy,
+    _SPEED_MAX,
+    _SPEED_STEP,
 )

@@ -1,17 +1,17 @@
-"""Moved to :mod:`heatmon_env.ext.events.schema` (the extension's folder); these names are re-exported
-here for code that imports them from the old place."""
+"""Moved to :mod:`heatmon_env.ext.events.schema` (the extension's folder); these names are
+re-exported here for code that imports them from the old place."""
 
 from .ext.events.schema import (  # noqa: F401
-    _planar,
     AddPOI,
+    Events,
+    MovePOI,
     RemovePOI,
     Waypoint,
-    MovePOI,
-    Events,
+    check_events,
     event_step,
-    _lifetimes,
     slot_plan,
     _inside,
+    _lifetimes,
+    _planar,
     _segment_clear,
-    check_events,
 )
