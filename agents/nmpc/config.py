@@ -18,7 +18,7 @@ from heatmon_env.scenario_checks import error_line
 from heatmon_env.scenario_parts import _Strict
 from heatmon_env.scenario_solver import check_solver_options
 
-__all__ = ["NMPCConfig", "located_error", "scenario_settings"]
+__all__ = ["NMPCConfig", "check_scenario", "located_error", "scenario_settings"]
 
 
 class NMPCConfig(_Strict):
@@ -86,3 +86,9 @@ def scenario_settings(scenario: Scenario, j: int) -> NMPCConfig:
             raise ValueError(f"robots.{j}.nmpc.z_d: must lie in its altitude layer [{lo:.4g},"
                              f" {hi:.4g}] with energy.cbf (energy.layers), got {cfg.z_d}")
     return cfg
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """Every robot's NMPC settings checked (:func:`scenario_settings`), before anything runs."""
+    for j in range(len(scenario.robots)):
+        scenario_settings(scenario, j)

@@ -294,6 +294,12 @@ class CampaignDesign(_Strict):
             raise ValueError("scenario: " + "; ".join(
                 s.strip() for s in str(err).removeprefix("invalid scenario:").splitlines()
                 if s.strip())) from None
+        from agents.nmpc.config import check_scenario
+
+        try:  # the NMPC's sections, which the world passes through unread: checked here
+            check_scenario(scen)
+        except ValueError as err:
+            raise ValueError(f"scenario: {err}") from None
         check_controllers(self.controllers, scen.agent_names, self.M)  # before any run
         self.scenario = dumped
         self.duration = float(scen.duration)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import TeamPolicy, make_policy
+from agents.nmpc.config import check_scenario
 from heatmon_env.scenario import Scenario, load_scenario
 
 from ..compare import write_comparison
@@ -45,6 +46,8 @@ def _scenario(args: argparse.Namespace) -> Scenario:
 def _team(spec: str, sc: Scenario, kwargs: dict[str, Any] | None) -> TeamPolicy:
     """The team of ``spec``, built before any simulation (a bad spec or argument fails now)."""
     team = make_policy(spec, list(sc.agent_names), **(kwargs or {}))
+    if spec == "nmpc":  # its scenario section, which the world passes through unread
+        check_scenario(sc)
     team.spec = spec  # the name simulate() reports
     return team
 
