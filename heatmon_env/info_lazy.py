@@ -157,13 +157,17 @@ class StepInfos:
     Parameters
     ----------
     env : HeatMonitoringEnv
-        Read now (the snapshot); its ``_comms`` and ``_energy`` views are asked only when
-        they keep no state of their own (else the infos are made at once).
+        Read now (the snapshot); its extensions' ``infos`` hooks are asked later only when
+        none keeps a state of its own (the paper's communication setting and nothing else
+        switched on); else the infos are made at once.
+    view : View
+        What each agent was told at the step's end (:class:`heatmon_env.observation.View`,
+        a copy of its own).
     invalid : bool
         Whether the infos carry ``invalid_actions`` (every ``step``; not ``reset``).
     """
 
-    def __init__(self, env: Any, invalid: bool) -> None:
+    def __init__(self, env: Any, view: Any, invalid: bool) -> None:
         w = env.world
         team = w.team
         self._env = env
@@ -176,7 +180,8 @@ class StepInfos:
         self._structured: dict[str, dict] | None = None
         self._arrays: dict[str, dict] | None = None
         # views with a state of their own (the network, the batteries) are read now
-        self.lazy = not env._comms.active and not hasattr(env._energy, "battery")
+        self._view = view
+        self.lazy = all(e.section == "communication" and not e.active for e in env._extensions)
         if not self.lazy:
             self.structured()
 
@@ -201,7 +206,7 @@ class StepInfos:
 
     def _build(self) -> dict[str, dict]:
         env = self._env
-        (t, steps, p, v, th, xi, poi, active, cp, last, clips, invalid,
+        (t, _steps, p, v, th, xi, poi, active, cp, last, clips, invalid,
          safety) = self._snap
         cost = last.cost if last else 0.0
         names = env.possible_agents
@@ -224,8 +229,9 @@ class StepInfos:
                 "safety": safety,
                 "observation_clips": int(clips[j]),
             }
-        env._comms.update_infos(infos, index, steps=steps)
-        env._energy.update_infos(infos, index)
+        view = self._view  # taken with the snapshot: ages of this step's messages
+        for ext in env._extensions:
+            ext.infos(infos, view)
         if invalid is not None:
             for ag, info in infos.items():
                 info["invalid_actions"] = int(invalid[index[ag]])

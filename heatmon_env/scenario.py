@@ -18,8 +18,7 @@ What is checked (each model's docstring gives its fields' ranges):
   finite float32 and the worst episode's cost a finite float64;
 * times: ``physics_dt`` divides ``control_dt``; ``horizon`` and ``duration`` are at
   least one control period, ``duration`` at most 10^6 s, and the heats' bounds over the
-  episode (:func:`heatmon_env.heat.heat_bounds`) fit float32; an agent's ``nmpc.dt`` is
-  at most the horizon;
+  episode (:func:`heatmon_env.heat.heat_bounds`) fit float32;
 * lengths: per-POI values (heat gains, ``pois.xi0``) scalar or one per POI, ``K1``/``K2``
   scalar or one per axis, POI positions and zone centres ``[x, y]``, starts of 3;
 * places: POIs and random-POI regions inside the area, POIs outside the no-fly zones
@@ -66,6 +65,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import (
     Field,
+    create_model,
     ValidationError,
     field_validator,
     model_validator,
@@ -95,9 +95,8 @@ from .scenario_checks import (
     check_times,
     format_error,
 )
-from .scenario_comms import Communication, CommunicationField
-from .scenario_energy import Energy, check_energy
-from .scenario_events import Events, check_events
+from .ext.events.schema import Events
+from .ext.registry import EXTENSIONS, schema_module
 from .scenario_limits import check_costs, check_heat_step, check_reward_range, initial_heats
 from .scenario_parts import (
     Area,
@@ -114,13 +113,11 @@ from .scenario_parts import (
     bounded,
 )
 from .scenario_safety import check_barriers
-from .scenario_solver import check_solver_options
 
 __all__ = [
     "Area",
     "Events",
     "HeatGains",
-    "NMPCConfig",
     "NoFlyZone",
     "POIs",
     "RandomPOIs",
@@ -140,41 +137,6 @@ class ScenarioError(ValueError):
     """A scenario field is missing, of the wrong type, or out of its allowed range."""
 
 
-class NMPCConfig(_Strict):
-    """Settings of an agent's NMPC (Sec. III-E); read by ``agents.nmpc``.
-
-    Every float is finite (``_Strict`` refuses NaN and inf).
-    """
-
-    dt: float | None = Field(default=None, gt=0, description="prediction step; default control_dt")
-    k_v: float = Field(default=0.2, ge=0)
-    k_u: float = Field(default=0.0, ge=0)
-    k_omega: float = Field(default=0.0, ge=0)
-    k_r: float = Field(default=0.0, ge=0)
-    k_z: float = Field(default=1.0, ge=0)
-    z_d: float | None = Field(default=None, description="nominal flight height; default start z")
-    acc_continuity: bool = True
-    buffered_halfspace: bool = False
-    planar_halfspace: bool = False
-    r_s: float = Field(default=0.3, gt=0)
-    solver: Literal["ipopt", "sqp", "rti"] = Field(
-        default="rti", description="rti: fixed SQP iterations per period (fastest); sqp: "
-        "CasADi sqpmethod + qpOASES to convergence; ipopt: Ipopt + MUMPS")
-    rti_iterations: int = Field(default=1, ge=1, description="rti: SQP iterations per period")
-    derivatives: Literal["compiled", "casadi"] = Field(
-        default="compiled", description="compiled sweep, or CasADi's AD of the symbolic NLP")
-    max_iter: int = Field(default=100, ge=1)
-    jit: bool = False  # derivatives="casadi" only: compile the whole solver's functions
-    hessian: Literal["exact", "gauss-newton"] | None = None  # None: the solver's default
-    solver_options: dict[str, Any] = {}  # merged into CasADi's; ipopt.* keys go to Ipopt
-
-    @model_validator(mode="after")
-    def _solver_options(self) -> NMPCConfig:
-        # an allow-list: no option that names a program, a file or a library (scenario_solver)
-        self.solver_options = check_solver_options(self.solver_options, self.solver)
-        return self
-
-
 Speed = bounded(0.0, MAX_SPEED, open_low=True)  # [m/s]
 Accel = bounded(0.0, MAX_ACCEL, open_low=True)  # [m/s^2]
 TurnRate = bounded(0.0, MAX_TURN_RATE, open_low=True)  # [rad/s]
@@ -187,7 +149,9 @@ class _RobotBase(_Strict):
     name: str | None = None
     start: Vec
     safety: SafetyConfig = SafetyConfig()
-    nmpc: NMPCConfig = NMPCConfig()
+    #: the agent's NMPC settings: passed through unread (``agents.nmpc.config`` validates
+    #: them when an NMPC acts for the robot)
+    nmpc: dict[str, Any] = Field(default_factory=dict)
 
 
 class UAVConfig(_RobotBase):
@@ -243,7 +207,7 @@ class UGVConfig(_RobotBase):
         return v
 
 
-class Scenario(_Strict):
+class _WorldScenario(_Strict):
     """A validated monitoring scenario. Build it with :func:`load_scenario`.
 
     Times in seconds, each a finite number > 0 and at most 10^6: ``physics_dt`` divides
@@ -268,22 +232,13 @@ class Scenario(_Strict):
         min_length=1, max_length=MAX_ROBOTS
     )
     no_fly_zones: list[NoFlyZone] = Field(default_factory=list, max_length=MAX_ZONES)
-    communication: CommunicationField = Field(  # scenario_comms; dumped only when not default
-        default_factory=Communication, exclude_if=lambda c: c == Communication())
-    events: Events | None = Field(  # scenario_events: POIs added, moved, removed
-        default=None, exclude_if=lambda e: e is None)
-    energy: Energy | None = Field(default=None, exclude_if=lambda e: e is None)  # batteries
+    # the extensions' sections (communication, events, energy, ...) are added from the
+    # registry below (heatmon_env.ext.registry); each folder's schema.py defines its own
 
     @model_validator(mode="after")
-    def _check(self) -> Scenario:
+    def _check(self) -> _WorldScenario:
         check_times(self.control_dt, self.physics_dt, self.horizon, self.duration)
-        if self.events is not None:
-            if self.communication.heat_map != "ground_station":
-                raise ValueError("events: supported with communication.heat_map:"
-                                 " ground_station only")
-            check_events(self.events, self.pois.count, self.area, self.no_fly_zones,
-                         self.duration, self.control_dt, self.pois.positions)
-        ev = self.events
+        ev = getattr(self, "events", None)
         check_costs(self.n_steps, self.n_substeps, self.poi_slots, len(self.robots),
                     ev is not None and ev.max_pois is not None, ev is not None)
         check_heat(self.heat, self.pois, self.poi_slots)
@@ -299,14 +254,8 @@ class Scenario(_Strict):
         check_robots(self.robots, self.area, self.no_fly_zones, self.safety_distance)
         check_barriers(self.robots, self.area, self.no_fly_zones, self.physics_dt,
                        self.safety_distance)
-        for j, r in enumerate(self.robots):
-            dt = r.nmpc.dt or self.control_dt
-            if dt > self.horizon:
-                raise ValueError(
-                    f"robots.{j}.nmpc.dt: must be <= horizon {self.horizon}, got {dt}"
-                )
-        check_energy(self.energy, self.area, self.robots, self.safety_distance,
-                     self.no_fly_zones)  # scenario_energy
+        for section in EXTENSIONS:  # each extension's cross-field checks
+            schema_module(section).check(self)
         return self
 
     # ------------------------------------------------------------------ helpers
@@ -318,7 +267,7 @@ class Scenario(_Strict):
     @property
     def poi_slots(self) -> int:
         """POI slots of the world and the observation: ``M``, or ``M_max`` with events."""
-        ev = self.events
+        ev = getattr(self, "events", None)
         if ev is None:
             return self.pois.count
         return ev.max_pois if ev.max_pois is not None else self.pois.count + len(ev.add)
@@ -332,6 +281,11 @@ class Scenario(_Strict):
     def agent_names(self) -> list[str]:
         """Robot names, scenario order (the PettingZoo agents)."""
         return [r.name for r in self.robots]
+
+
+Scenario = create_model(  # the world's fields, then one section per registered extension
+    "Scenario", __base__=_WorldScenario, __module__=__name__, __doc__=_WorldScenario.__doc__,
+    **{section: schema_module(section).FIELD for section in EXTENSIONS})
 
 
 def list_configs() -> list[str]:
