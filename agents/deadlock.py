@@ -13,8 +13,15 @@ Detection (:class:`StallDetector`)
     speed of its last issued curve, ``||Pi (c_3 - c_0)|| / T_f``, is above
     ``intent_speed``. The robot is then blocked, not waiting: without that condition a
     robot that waits by choice (the paper's asynchronous NMPC parks robots until a heat
-    grows, Sec. V-C) counts as stalled. After a detection the detector starts afresh, so a
-    stall that lasts is detected once per window.
+    grows, Sec. V-C) counts as stalled. Last, what the controller pursues at the POIs
+    *ahead* (within ``heading_angle`` of the issued curve's direction ``Pi (c_3 - c_0)``)
+    must grow as well: their heat cost for the NMPC, their rewards for the PTF. A robot
+    held at a zone's edge while it cools the POI it heads for (the diffusion (6) reaches
+    through the zone) waits productively: its reason to go there decays and it turns by
+    itself; a deadlocked one heads for POIs whose pull keeps growing.
+    ``heading_angle = 180`` counts every POI (the rule without this condition). After a
+    detection the detector starts afresh, so a stall that lasts is detected once per
+    window.
 
 Escape (:class:`DeadlockMonitor`)
     At a detection, the POIs *blocked* from where the robot is are the ones it cannot get
@@ -44,7 +51,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from .validation import validate_options
 
 __all__ = ["DeadlockConfig", "DeadlockMonitor", "DeadlockStats", "StallDetector",
-           "deadlock_config", "monitor_for", "planned_speed", "reach_distances"]
+           "deadlock_config", "monitor_for", "planned_heading", "planned_speed",
+           "reach_distances"]
 
 F = NDArray[np.float64]
 
@@ -56,13 +64,14 @@ N_BOUNDARY = 720
 class DeadlockConfig(BaseModel):
     """Settings of the deadlock detection and escape; every number must be finite.
 
-    ``mode``: ``"off"`` (nothing), ``"detect"`` (count stalls, change nothing; the
-    default, so the paper's controllers are unchanged) or ``"escape"`` (count and escape).
+    ``mode``: ``"off"`` (nothing), ``"detect"`` (count stalls, change nothing) or
+    ``"escape"`` (count and escape; the default: it fires on no packaged paper config, so
+    their runs are bit-identical to ``"detect"``).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    mode: Literal["off", "detect", "escape"] = "detect"
+    mode: Literal["off", "detect", "escape"] = "escape"
     speed: float = Field(default=0.05, gt=0, description="stall: ||v_xy|| below it [m/s]")
     window: float = Field(default=3.0, gt=0, description="stall: for this long [s]")
     min_rise: float = Field(default=0.0, ge=0, description="stall: relative rise of the cost")
@@ -70,6 +79,9 @@ class DeadlockConfig(BaseModel):
         default=True, description="stall: only while the controller asks for motion")
     intent_speed: float = Field(default=0.1, gt=0, description="stall: the mean speed of"
                                 " the issued curve above it [m/s]")
+    heading_angle: float = Field(default=60.0, gt=0, le=180,
+                                 description="stall: the cost of the POIs within this angle"
+                                 " of the issued curve's direction rises too [deg]")
     escape_time: float = Field(default=20.0, gt=0, description="longest escape window [s]")
     escape_weight: float = Field(default=0.0, ge=0, lt=1,
                                  description="scale of the non-target POIs during an escape")
@@ -156,7 +168,8 @@ class StallDetector:
                  intent_speed: float = 0.0) -> None:
         self.speed, self.window, self.min_rise = float(speed), float(window), float(min_rise)
         self.intent_speed = float(intent_speed)
-        self._hist: deque[tuple[float, float]] = deque()  # (t, cost) since the robot slowed
+        # (t, cost, per-POI terms or None) since the robot slowed
+        self._hist: deque[tuple[float, float, F | None]] = deque()
         self.detections = 0
 
     def reset(self) -> None:
@@ -164,22 +177,29 @@ class StallDetector:
         self._hist.clear()
         self.detections = 0
 
-    def update(self, t: float, speed: float, cost: float, intent: float = math.inf) -> bool:
+    def update(self, t: float, speed: float, cost: float, intent: float = math.inf,
+               terms: F | None = None, ahead: NDArray[np.bool_] | None = None) -> bool:
         """Add one sample; True when a stall is detected at ``t`` (counted).
 
         ``intent``: the speed the controller asks for [m/s]; a sample counts towards a
-        stall only when it exceeds the detector's ``intent_speed`` (0: any).
+        stall only when it exceeds the detector's ``intent_speed`` (0: any). ``terms``
+        (the per-POI costs ``h_i xi_i^2``) and ``ahead`` (a mask of the POIs the robot
+        heads for now): the cost of the POIs ahead must rise over the window as well.
         """
         if not speed < self.speed or not intent > self.intent_speed:
             self._hist.clear()
             return False
         hist = self._hist
-        hist.append((float(t), float(cost)))
+        hist.append((float(t), float(cost), None if terms is None else np.array(terms, float)))
         # keep exactly one sample at or before t - window: the window's start
         while len(hist) > 1 and hist[1][0] <= t - self.window + 1e-9:
             hist.popleft()
-        t_start, c_start = hist[0]
-        if t - t_start < self.window - 1e-9 or not cost > c_start * (1 + self.min_rise):
+        t_start, c_start, terms_start = hist[0]
+        rise = 1 + self.min_rise
+        if t - t_start < self.window - 1e-9 or not cost > c_start * rise:
+            return False
+        if (terms is not None and ahead is not None and terms_start is not None
+                and not np.sum(terms[ahead]) > np.sum(terms_start[ahead]) * rise):
             return False
         self.detections += 1
         hist.clear()
@@ -246,7 +266,8 @@ class DeadlockMonitor:
 
     def update(self, t: float, xy: ArrayLike, v_xy: ArrayLike, xi: ArrayLike,
                h: ArrayLike, priority: ArrayLike | None = None,
-               poi_xy: ArrayLike | None = None, intent: float = math.inf) -> F:
+               poi_xy: ArrayLike | None = None, intent: float = math.inf,
+               heading: ArrayLike | None = None, drive: ArrayLike | None = None) -> F:
         """One control period: detect, start/end escapes; the POI weights to apply.
 
         Parameters
@@ -264,6 +285,12 @@ class DeadlockMonitor:
             The POI centres when they may change (an escape in progress then ends).
         intent : float
             The speed the controller asks for (:func:`planned_speed`) [m/s].
+        heading : (2,) array, optional
+            The planar direction the controller asks for (:func:`planned_heading`); the
+            POIs within ``heading_angle`` of it are the ones ahead (none given: all).
+        drive : (M,) array, optional
+            What the controller pursues per POI, whose sum over the POIs ahead must rise
+            during a stall: ``h xi^2`` (the NMPC's cost) by default; the PTF's rewards.
 
         Returns
         -------
@@ -282,8 +309,11 @@ class DeadlockMonitor:
         xy = np.asarray(xy, float)[:2]
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
+        terms = h * xi * xi
         stalled = self.detector.update(t, float(np.hypot(*np.asarray(v_xy, float)[:2])),
-                                       float(np.dot(h, xi * xi)), intent)
+                                       float(np.sum(terms)), intent,
+                                       terms if drive is None else np.asarray(drive, float),
+                                       self._ahead(xy, heading))
         self.stats.detections = self.detector.detections
         if c.mode != "escape":
             return self.weights
@@ -297,6 +327,20 @@ class DeadlockMonitor:
         if stalled:
             self._start(t, dist, h * xi * xi if priority is None else np.asarray(priority, float))
         return self.weights
+
+    def _ahead(self, xy: F, heading: ArrayLike | None) -> NDArray[np.bool_] | None:
+        """The POIs within ``heading_angle`` of ``heading`` seen from ``xy`` (None: all)."""
+        if heading is None or self.config.heading_angle >= 180.0:
+            return None
+        u = np.asarray(heading, float)[:2]
+        n = float(np.hypot(*u))
+        if not n > 0:
+            return None  # no direction asked for: every POI counts
+        rel = self.poi_xy - xy
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        cos = math.cos(math.radians(self.config.heading_angle))
+        # a POI under the robot is ahead whatever the direction
+        return (rel @ u >= cos * n * dist) | (dist <= 1e-9)
 
     def _start(self, t: float, dist: F, priority: F) -> None:
         c = self.config
@@ -337,6 +381,13 @@ def planned_speed(info: Mapping[str, Any], horizon: float) -> float:
     curve (``info["control_points"]``; a velocity command is issued as a straight curve)."""
     cp = np.asarray(info["control_points"], float)
     return float(np.hypot(*(cp[3, :2] - cp[0, :2]))) / horizon
+
+
+def planned_heading(info: Mapping[str, Any]) -> F:
+    """The planar direction ``Pi (c_3 - c_0)`` of the robot's last issued curve (not
+    normalised; a velocity command is issued as a straight curve)."""
+    cp = np.asarray(info["control_points"], float)
+    return cp[3, :2] - cp[0, :2]
 
 
 def monitor_for(config: DeadlockConfig, env: Any) -> DeadlockMonitor:

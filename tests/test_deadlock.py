@@ -107,7 +107,8 @@ def test_new_pois_end_an_escape():
 
 
 def test_detect_mode_counts_without_changing_the_weights():
-    mon = DeadlockMonitor(DeadlockConfig(window=1.0), [[0.0, 0.0], [3.0, 0.0]], 0.5)
+    mon = DeadlockMonitor(DeadlockConfig(mode="detect", window=1.0), [[0.0, 0.0], [3.0, 0.0]],
+                          0.5)
     for k in range(41):
         w = mon.update(k * DT, [1.5, 0.0], [0.0, 0.0], [1.0 + k, 1.0], np.ones(2))
         assert np.all(w == 1.0)
@@ -169,7 +170,7 @@ def test_ptf_escapes_the_central_no_fly_zone():
 
 @pytest.mark.slow
 def test_without_escape_the_nmpc_stalls_and_the_stall_is_counted():
-    traj = simulate(CENTER, "nmpc", duration=60.0)  # default mode: detect only
+    traj = simulate(CENTER, "nmpc", duration=60.0, policy_kwargs={"deadlock": {"mode": "detect"}})
     assert longest_stall(traj, 0.05)[0] > 40.0  # stands at the zone's edge
     assert visit_counts(traj)[3:] == [0, 0]  # never reaches the far side
     dl = traj.policy_stats["uav_0"].extra["deadlock"]
@@ -186,5 +187,6 @@ def test_escape_changes_nothing_without_a_deadlock():
 
 def test_detect_mode_leaves_the_nmpc_unchanged():
     a = simulate("single_uav_nofly", "nmpc", duration=5.0, policy_kwargs={"deadlock": False})
-    b = simulate("single_uav_nofly", "nmpc", duration=5.0)
+    b = simulate("single_uav_nofly", "nmpc", duration=5.0,
+                 policy_kwargs={"deadlock": {"mode": "detect"}})
     np.testing.assert_array_equal(a.p, b.p)

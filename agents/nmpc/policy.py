@@ -22,7 +22,7 @@ from heatmon_env.scenario import NMPCConfig
 from heatmon_env.scenario_solver import check_solver_options
 
 from ..base import Policy, SolverStats, register_policy
-from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_speed
+from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_heading, planned_speed
 from ..validation import validate_options
 from .calls import BufferedCall
 from .formulation import COST_TERMS, control_points
@@ -102,7 +102,8 @@ class NMPCPolicy(Policy):
     deadlock : agents.deadlock.DeadlockConfig, mapping or bool, optional
         Stall detection and escape (:mod:`agents.deadlock`): the escape scales the POI
         weights of H the problem is given (parameters only, the problem is unchanged).
-        Default: detect and count (``stats().extra["deadlock"]``), change nothing.
+        Default: escape (it fires on no packaged paper config: their runs equal ``mode:
+        detect``, which counts stalls and changes nothing).
     """
 
     action_mode = "bezier"
@@ -311,7 +312,8 @@ class NMPCPolicy(Policy):
         self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
                                            info["xi"], self._h, priority=rank,
                                            poi_xy=info["poi_xy"],
-                                           intent=planned_speed(info, st.horizon))
+                                           intent=planned_speed(info, st.horizon),
+                                           heading=planned_heading(info))
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0

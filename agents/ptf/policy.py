@@ -11,7 +11,7 @@ from heatmon_env.info import AgentInfo
 from heatmon_env.info_arrays import others_array
 
 from ..base import Policy, SolverStats, register_policy
-from ..deadlock import DeadlockMonitor, monitor_for, planned_speed
+from ..deadlock import DeadlockMonitor, monitor_for, planned_heading, planned_speed
 from ..validation import validate_options
 from .config import PTFConfig
 
@@ -125,7 +125,7 @@ class PTFPolicy(Policy):
         k_rep, weight of the repulsion from the other robots (0: none).
     repulsion_width : float, default 0.5
         s_rep [m].
-    deadlock : agents.deadlock.DeadlockConfig, mapping or bool, default detect only
+    deadlock : agents.deadlock.DeadlockConfig, mapping or bool, default escape
         Stall detection and escape (:mod:`agents.deadlock`): during an escape with a
         detour target the command heads for the target at the cap; otherwise the field's
         rewards are scaled by the escape's POI weights. ``True``: escape, ``False``: off.
@@ -280,7 +280,9 @@ class PTFPolicy(Policy):
         weights = self._monitor.update(float(info["t"]), p, info["velocity"], xi,
                                        h, priority=self.w if self._active is None else
                                        np.where(self._active, self.w, -np.inf), poi_xy=poi_xy,
-                                       intent=planned_speed(info, self._horizon))
+                                       intent=planned_speed(info, self._horizon),
+                                       heading=planned_heading(info), drive=self.w if
+                                       self._active is None else self.w * self._active)
         g = self._monitor.target
         if g is None:
             return None, weights if self._monitor.escaping else None
