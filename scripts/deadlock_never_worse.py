@@ -1,22 +1,26 @@
 """The deadlock escape, on by default, against the runs without it: the table of
 docs/extensions.md ("Never worse").
 
-Each run is made twice with the same seed: ``mode: detect`` (stalls counted, nothing
-changed: the controller as without the monitor) and the default (``mode: escape``). Runs:
+Each run is made with the same seed as ``mode: detect`` (stalls counted, nothing
+changed: the controller as without the monitor) and with the default (``mode: escape``).
+Until the first detection the two are the same computation (the escape's POI weights stay
+1), so a pair without a detection is identical by construction; on the packaged scenarios
+both runs are made anyway and compared bit for bit. Runs:
 
 * every packaged scenario with the NMPC and the PTF (seed 0, the scenario's duration);
 * ``--random`` campaign-style scenarios with a no-fly zone: the Sec. VII map (6 m x 6 m,
   M POIs uniform in [1, 5]^2, xi_0 uniform in [0, 10], start (3, 3)), M cycling through
   5, 7, 9, plus one zone of radius 1 m centred on a POI drawn at random among those at
   least 1.5 m from the start (the paper's "no-fly zone that occludes a point of interest").
-  Replicate r of level M draws from ``SeedSequence([BASE_SEED, M, r])``.
+  Replicate r of level M draws from ``SeedSequence([BASE_SEED, M, r])``. The NMPC only
+  (``--random-ptf`` adds the PTF); the default run is made only where the detector fires.
 
 A pair is *identical* when the two trajectories are bit-identical (positions, heats); the
 table gives, per pair, the detections and the change of the cost integral of xi^T H xi.
 
 Usage::
 
-    python scripts/deadlock_never_worse.py --out runs/deadlock_never_worse   # ~30 min CPU
+    python scripts/deadlock_never_worse.py --out runs/deadlock_never_worse   # ~10 min CPU
     python scripts/deadlock_never_worse.py --random 6 --duration 60 --out runs/dnw_quick
 """
 
@@ -57,13 +61,14 @@ def random_zone_scenario(m: int, r: int) -> dict[str, Any]:
     return base
 
 
-def run(task: tuple[str, Any, str, float | None]) -> dict[str, Any]:
-    """Both runs of one (scenario, policy) pair and their comparison."""
+def run(task: tuple[str, Any, str, float | None, bool]) -> dict[str, Any]:
+    """Both runs of one (scenario, policy) pair and their comparison (the default run
+    skipped when ``lazy`` and the detector never fired: it is the same run)."""
     from heatmon import simulate
     from heatmon.stalls import visit_counts
     from heatmon.trajectory import trajectory_metrics
 
-    name, scenario, policy, duration = task
+    name, scenario, policy, duration, lazy = task
     out: dict[str, Any] = {"scenario": name, "policy": policy}
     trajs = {}
     c0 = time.process_time()
@@ -81,23 +86,32 @@ def run(task: tuple[str, Any, str, float | None]) -> dict[str, Any]:
                      "escapes": int(sum(d.get("escapes", 0) for d in dl)),
                      "no_fly_violations": int(np.sum(tr.violations.get("no_fly", 0)))}
         trajs[mode] = tr
+        if lazy and mode == "detect" and out["detect"]["detections"] == 0:
+            out["default"] = dict(out["detect"])
+            out["identical"], out["cost_change"] = True, 0.0
+            out["compared"] = "by construction"
+            out["cpu_time"] = time.process_time() - c0
+            return out
     a, b = trajs["detect"], trajs["default"]
+    out["compared"] = "bit for bit"
     out["identical"] = bool(np.array_equal(a.p, b.p) and np.array_equal(a.xi, b.xi))
     out["cost_change"] = out["default"]["cost"] / out["detect"]["cost"] - 1.0
     out["cpu_time"] = time.process_time() - c0
     return out
 
 
-def tasks(n_random: int, duration: float | None) -> list[tuple[str, Any, str, float | None]]:
-    """The packaged scenarios, then ``n_random`` random zone scenarios, each policy."""
+def tasks(n_random: int, duration: float | None, random_ptf: bool = False
+          ) -> list[tuple[str, Any, str, float | None, bool]]:
+    """The packaged scenarios (both policies), then ``n_random`` random zone scenarios."""
     from heatmon_env.scenario import list_configs
 
-    out = [(c, c, pol, duration) for c in list_configs() if c not in NOT_SCENARIOS
+    out = [(c, c, pol, duration, False) for c in list_configs() if c not in NOT_SCENARIOS
            for pol in ("nmpc", "ptf")]
     for i in range(n_random):
         m, r = (5, 7, 9)[i % 3], i // 3
         sc = random_zone_scenario(m, r)
-        out += [(sc["name"], sc, pol, duration) for pol in ("nmpc", "ptf")]
+        out += [(sc["name"], sc, pol, duration, True)
+                for pol in (("nmpc", "ptf") if random_ptf else ("nmpc",))]
     return out
 
 
@@ -127,15 +141,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="episode length [s]")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--only-random", action="store_true", help="skip the packaged scenarios")
+    ap.add_argument("--random-ptf", action="store_true", help="the PTF on the random ones too")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    todo = tasks(args.random, args.duration)
+    todo = tasks(args.random, args.duration, args.random_ptf)
     if args.only_random:
         todo = [t for t in todo if t[0].startswith("campaign_zone")]
     c0 = time.process_time()
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(run, todo))
+    rows = []
+    with ProcessPoolExecutor(max_workers=args.workers) as pool, \
+            open(out / "rows.jsonl", "w") as log:
+        for row in pool.map(run, todo):  # written as they come: a stopped study keeps them
+            rows.append(row)
+            log.write(json.dumps(row) + "\n")
+            log.flush()
     cpu = sum(r.get("cpu_time", 0.0) for r in rows) + time.process_time() - c0
     ok = [r for r in rows if "error" not in r]
     fired = [r for r in ok if not r["identical"]]

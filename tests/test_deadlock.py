@@ -19,6 +19,7 @@ from agents.ptf import PTFPolicy
 from heatmon.report import metrics_report
 from heatmon.rollout import simulate
 from heatmon.stalls import longest_stall, visit_counts
+from heatmon.trajectory import trajectory_metrics
 from heatmon_env.scenario import load_scenario
 
 CENTER = "single_uav_nofly_center"
@@ -61,6 +62,37 @@ def test_detector_with_an_intent_speed_needs_the_controller_to_ask_for_motion():
     rising = lambda t: 100.0 + 5.0 * t  # noqa: E731
     assert _feed(det, 5.0, lambda t: 0.0, rising, intent=0.02) == []  # parked by choice
     assert _feed(det, 5.0, lambda t: 0.0, rising, intent=0.35) == [3.0]  # blocked
+
+
+def test_a_stall_needs_the_pull_of_the_pois_ahead_to_grow():
+    # the robot at (0, -1.05) heads north (into a zone over POI 0); POI 1 lies behind it
+    pois = [[0.0, 0.0], [0.0, -3.0]]
+
+    def feed(cfg, xi_of_t):
+        mon = DeadlockMonitor(cfg, pois, 0.5, zones=[((0.0, 0.0), 1.0)])
+        for k in range(round(3.0 / DT) + 1):
+            mon.update(k * DT, [0.0, -1.05], [0.0, 0.0], xi_of_t(k * DT), np.ones(2),
+                       intent=0.3, heading=[0.0, 0.5])
+        return mon.stats.detections
+
+    cooling = lambda t: [10.0 - 0.5 * t, 5.0 + 2.0 * t]  # noqa: E731  (total cost rises)
+    warming = lambda t: [10.0 + 0.5 * t, 5.0]  # noqa: E731
+    assert feed(DeadlockConfig(mode="detect", window=3.0), cooling) == 0  # waits usefully
+    assert feed(DeadlockConfig(mode="detect", window=3.0), warming) == 1  # deadlocked
+    # heading_angle = 180 counts every POI: the rule without the condition fires on both
+    assert feed(DeadlockConfig(mode="detect", window=3.0, heading_angle=180.0), cooling) == 1
+    # the PTF's drive (its rewards) instead of the heats: a reward that keeps rising fires
+    mon = DeadlockMonitor(DeadlockConfig(mode="detect"), pois, 0.5, zones=[((0.0, 0.0), 1.0)])
+    for k in range(round(3.0 / DT) + 1):
+        mon.update(k * DT, [0.0, -1.05], [0.0, 0.0], cooling(k * DT), np.ones(2), intent=0.3,
+                   heading=[0.0, 0.5], drive=[1.0 + k * DT, 0.0])
+    assert mon.stats.detections == 1
+
+
+def test_the_escape_is_on_by_default():
+    assert DeadlockConfig().mode == "escape" and NMPCPolicy().deadlock.mode == "escape"
+    assert PTFPolicy().config.deadlock.mode == "escape"
+    assert DeadlockConfig().heading_angle == 60.0
 
 
 # ---------------------------------------------------------------------- geometry, escape
@@ -123,6 +155,9 @@ def test_detect_mode_counts_without_changing_the_weights():
     ({"min_rise": -0.1}, "deadlock.min_rise", "greater than or equal to 0"),
     ({"mode": "on"}, "deadlock.mode", "'off', 'detect' or 'escape'"),
     ({"windw": 3.0}, "deadlock.windw", "unknown option"),
+    ({"heading_angle": 0.0}, "deadlock.heading_angle", "greater than 0"),
+    ({"heading_angle": 270.0}, "deadlock.heading_angle", "less than or equal to 180"),
+    ({"heading_angle": float("inf")}, "deadlock.heading_angle", "finite"),
 ])
 def test_bad_settings_are_refused_in_one_line(bad, field, says):
     for make in (NMPCPolicy, PTFPolicy):
@@ -158,9 +193,45 @@ def _check_escape(traj, cfg: DeadlockConfig) -> None:
 
 
 @pytest.mark.slow
-def test_nmpc_escapes_the_central_no_fly_zone():
-    traj = simulate(CENTER, "nmpc", duration=150.0, policy_kwargs={"deadlock": True})
+def test_nmpc_escapes_the_central_no_fly_zone_with_the_defaults():
+    traj = simulate(CENTER, "nmpc", duration=150.0)  # no argument: the escape is the default
     _check_escape(traj, DeadlockConfig(mode="escape"))
+    visits = np.array(visit_counts(traj))
+    assert np.all(visits[[0, 1, 3, 4]] >= 3), visits
+    assert trajectory_metrics(traj).V > 0.2
+
+
+def test_nmpc_leaves_the_central_zone_with_the_defaults_short():
+    traj = simulate(CENTER, "nmpc", duration=40.0)
+    dl = traj.policy_stats["uav_0"].extra["deadlock"]
+    assert dl["mode"] == "escape" and dl["escapes"] >= 1
+    assert dl["events"][0]["blocked"] == [2]  # POI 3, under the zone
+    assert int(np.sum(traj.violations["no_fly"])) == 0
+    visits = visit_counts(traj)
+    assert visits[3] + visits[4] >= 1  # the far side, never reached without the escape
+    assert longest_stall(traj, 0.05)[0] <= DeadlockConfig().window + 1.0
+
+
+def test_default_escape_is_bit_identical_where_the_robot_waits_usefully():
+    # the corner zone: the NMPC stands at the zone's edge cooling POI 5 through it (from
+    # 12.8 s and 33.8 s on) and leaves by itself; the escape must not fire
+    a = simulate("single_uav_nofly", "nmpc", duration=40.0)
+    b = simulate("single_uav_nofly", "nmpc", duration=40.0,
+                 policy_kwargs={"deadlock": {"mode": "detect"}})
+    np.testing.assert_array_equal(a.p, b.p)
+    np.testing.assert_array_equal(a.xi, b.xi)
+    assert b.policy_stats["uav_0"].extra["deadlock"]["detections"] == 0
+    assert longest_stall(b, 0.05)[0] > 3.0  # it does stand still longer than a window
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", ["single_uav", "single_uav_nofly", "three_uav_kd1",
+                                    "three_uav_kd0", "uav_ugv", "two_uav_experiment"])
+def test_default_escape_leaves_the_paper_configs_unchanged(config):
+    a = simulate(config, "nmpc")
+    b = simulate(config, "nmpc", policy_kwargs={"deadlock": {"mode": "detect"}})
+    np.testing.assert_array_equal(a.p, b.p)
+    assert sum(b.policy_stats[x].extra["deadlock"]["detections"] for x in b.agents) == 0
 
 
 def test_ptf_escapes_the_central_no_fly_zone():
