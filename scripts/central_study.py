@@ -21,6 +21,10 @@ controller the mean metric with a 95 % t interval.
 Usage::
 
     python scripts/central_study.py --out docs/central.md --workers 2
+
+``--resume`` keeps the runs of an earlier call (``docs/central.runs.jsonl``, written as
+the runs finish) and makes only the missing ones; ``--report-only`` writes the page from
+the runs there.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ import math
 import subprocess
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +85,10 @@ def run(task: tuple[str, str, Any, str, float, float | None]) -> dict[str, Any]:
             "T_n": m.T_n, "T_o": m.T_o, "V": m.V, "failures": int(st.failures),
             "solve_cpu_median": float(np.median(cpu)) if cpu else None,
             "cpu_time": time.process_time() - c0}
+
+
+def _key(group: str, name: str, policy: str, duration: float, horizon: float | None) -> str:
+    return f"{group}|{name}|{policy}|{duration:g}|{horizon}"
 
 
 def tasks(args: argparse.Namespace) -> list[tuple[str, str, Any, str, float, float | None]]:
@@ -234,18 +242,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replicates", type=int, default=10, help="random scenarios per M")
     ap.add_argument("--horizons", type=float, nargs="+", default=[1.5, 3.0, 6.0])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--resume", action="store_true", help="keep the runs made already")
+    ap.add_argument("--report-only", action="store_true", help="no run: the page from the runs")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     jsonl = out.with_suffix(".runs.jsonl")
     todo = tasks(args)
+    keys = {_key(t[0], t[1], t[3], t[4], t[5]) for t in todo}
     rows: list[dict[str, Any]] = []
+    if (args.resume or args.report_only) and jsonl.exists():
+        for line in jsonl.read_text().splitlines():
+            r = json.loads(line)
+            if _key(r["group"], r["scenario"], r["policy"], r.get("duration", 1.0),
+                    r["horizon"]) in keys or r["group"] == "learned":
+                rows.append(r)
+    have = {_key(r["group"], r["scenario"], r["policy"], r.get("duration", 1.0), r["horizon"])
+            for r in rows}
+    todo = [] if args.report_only else [
+        t for t in todo if _key(t[0], t[1], t[3], t[4], t[5]) not in have]
     c0 = time.process_time()
-    with ProcessPoolExecutor(max_workers=args.workers) as pool, open(jsonl, "w") as log:
-        for row in pool.map(run, todo):
+    with ProcessPoolExecutor(max_workers=args.workers) as pool, open(jsonl, "a") as log:
+        for fut in as_completed([pool.submit(run, t) for t in todo]):
+            row = fut.result()  # written as they finish: a stopped study keeps them
             rows.append(row)
             log.write(json.dumps(row) + "\n")
             log.flush()
+    order = {k: i for i, k in enumerate(_key(t[0], t[1], t[3], t[4], t[5])
+                                          for t in tasks(args))}
+    rows.sort(key=lambda r: order.get(_key(r["group"], r["scenario"], r["policy"],
+                                           r.get("duration", 1.0), r["horizon"]), 1 << 30))
     cpu = sum(r.get("cpu_time", 0.0) for r in rows) + time.process_time() - c0
     cmd = "python scripts/central_study.py " + " ".join(sys.argv[1:] if argv is None else argv)
     text, summary = report(rows, args, cpu, cmd)
@@ -258,7 +284,6 @@ def main(argv: list[str] | None = None) -> int:
     out.with_suffix(".json").write_text(json.dumps(
         {"command": cmd, "commit": commit, "cpu_time": cpu, "summary": summary, "runs": rows},
         indent=1))
-    jsonl.unlink()
     print(text)
     return 0
 

@@ -9,8 +9,8 @@ Runs, each over the scenario's 150 s, seed 0:
 * ``single_uav``, ``single_uav_nofly`` (the zone over a corner POI), ``three_uav_kd1`` and
   ``three_uav_kd0`` (no deadlock) with and without escape, to check the escape changes
   nothing where nothing is stuck;
-* the plain rule (``require_intent: false``: low speed and rising cost alone) with
-  escape on ``three_uav_kd1`` and the centre scenario.
+* the plain rule (``require_intent: false``, ``heading_angle: 180``: low speed and rising
+  cost alone) with escape on ``three_uav_kd1`` and the centre scenario.
 
 Writes ``--out/results.json`` (one row per run: T_f, T_n, T_o, V, the integral of
 xi^T H xi, detections, escapes, the longest stall, visits per POI, zone violations measured
@@ -40,7 +40,7 @@ RUNS: list[tuple[str, str, dict[str, Any]]] = [
     *[(CENTER, pol, {"mode": mode}) for pol in ("nmpc", "ptf") for mode in ("detect", "escape")],
     *[(sc, pol, {"mode": mode}) for sc in NO_DEADLOCK
       for pol in ("nmpc", "ptf") for mode in ("detect", "escape")],
-    *[(sc, pol, {"mode": "escape", "require_intent": False})
+    *[(sc, pol, {"mode": "escape", "require_intent": False, "heading_angle": 180.0})
       for sc in (CENTER, "three_uav_kd1") for pol in ("nmpc", "ptf")],
 ]
 

@@ -25,7 +25,7 @@ def _team(config: str = "three_uav_kd1", **options):
 
 
 def test_make_policy_builds_one_team_policy():
-    env, infos, team = _team()
+    _, infos, team = _team()
     assert isinstance(team, CentralNMPC) and team.action_mode == "bezier"
     acts = team.act({a: None for a in infos}, infos)
     assert sorted(acts) == sorted(infos) and all(a.shape == (12,) for a in acts.values())
