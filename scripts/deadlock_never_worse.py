@@ -100,13 +100,16 @@ def run(task: tuple[str, Any, str, float | None, bool]) -> dict[str, Any]:
     return out
 
 
-def tasks(n_random: int, duration: float | None, random_ptf: bool = False
+def tasks(n_random: int, duration: float | None, random_ptf: bool = False,
+          configs: list[str] | None = None, lazy: bool = False,
+          policies: tuple[str, ...] = ("nmpc", "ptf"),
           ) -> list[tuple[str, Any, str, float | None, bool]]:
-    """The packaged scenarios (both policies), then ``n_random`` random zone scenarios."""
+    """The packaged scenarios (``configs``, default all; ``policies``), then ``n_random``
+    random zone scenarios (the default run only where the detector fires)."""
     from heatmon_env.scenario import list_configs
 
-    out = [(c, c, pol, duration, False) for c in list_configs() if c not in NOT_SCENARIOS
-           for pol in ("nmpc", "ptf")]
+    names = [c for c in list_configs() if c not in NOT_SCENARIOS] if configs is None else configs
+    out = [(c, c, pol, duration, lazy) for c in names for pol in policies]
     for i in range(n_random):
         m, r = (5, 7, 9)[i % 3], i // 3
         sc = random_zone_scenario(m, r)
@@ -142,10 +145,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--only-random", action="store_true", help="skip the packaged scenarios")
     ap.add_argument("--random-ptf", action="store_true", help="the PTF on the random ones too")
+    ap.add_argument("--configs", nargs="+", default=None, help="packaged scenarios (all)")
+    ap.add_argument("--policies", nargs="+", default=["nmpc", "ptf"])
+    ap.add_argument("--lazy", action="store_true",
+                    help="packaged scenarios too: the default run only where detect fires")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    todo = tasks(args.random, args.duration, args.random_ptf)
+    todo = tasks(args.random, args.duration, args.random_ptf, args.configs, args.lazy,
+                 tuple(args.policies))
     if args.only_random:
         todo = [t for t in todo if t[0].startswith("campaign_zone")]
     c0 = time.process_time()
