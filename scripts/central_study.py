@@ -162,7 +162,7 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
             lines.append(f"| {r['scenario']} | {NAMES[r['policy']]} | {r['heat_cost']:.0f} |"
                          f" {r['T_f']:.2f} | {r['T_n']:.3f} | {r['T_o']:.3f} | {r['V']:.3f} |"
                          f" {'—' if med is None else f'{1e3 * med:.1f}'} |")
-    lines += ["", "The decentralised NMPC's solve time is one agent's (three solve per period);",
+    lines += ["", "The decentralised NMPC's solve time is one agent's (three solves per period);",
               "the centralised one's is the team's single solve.", ""]
     # random
     rand = [r for r in ok if r["group"] == "random"]
@@ -242,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replicates", type=int, default=10, help="random scenarios per M")
     ap.add_argument("--horizons", type=float, nargs="+", default=[1.5, 3.0, 6.0])
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--groups", nargs="+", default=None,
+                    help="run only these groups (V-C, horizon, random, learned)")
     ap.add_argument("--resume", action="store_true", help="keep the runs made already")
     ap.add_argument("--report-only", action="store_true", help="no run: the page from the runs")
     args = ap.parse_args(argv)
@@ -260,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
     have = {_key(r["group"], r["scenario"], r["policy"], r.get("duration", 1.0), r["horizon"])
             for r in rows}
     todo = [] if args.report_only else [
-        t for t in todo if _key(t[0], t[1], t[3], t[4], t[5]) not in have]
+        t for t in todo if _key(t[0], t[1], t[3], t[4], t[5]) not in have
+        and (args.groups is None or t[0] in args.groups)]
     c0 = time.process_time()
     with ProcessPoolExecutor(max_workers=args.workers) as pool, open(jsonl, "a") as log:
         for fut in as_completed([pool.submit(run, t) for t in todo]):
