@@ -33,7 +33,6 @@ import argparse
 import json
 import math
 import subprocess
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -132,6 +131,17 @@ def _fmt(v: float, key: str) -> str:
     return f"{v:.0f}" if key == "heat_cost" else f"{v:.2f}" if key == "T_f" else f"{v:.3f}"
 
 
+def _count(rows: list[dict[str, Any]]) -> str:
+    """How many random scenarios per M have a run of every controller."""
+    have: dict[str, set[str]] = {}
+    for r in rows:
+        if r["group"] == "random":
+            have.setdefault(r["scenario"], set()).add(r["policy"])
+    full = [s for s, p in have.items() if set(CONTROLLERS) <= p]
+    per = {m: sum(s.startswith(f"team_M{m}_") for s in full) for m in (5, 7, 9)}
+    return ", ".join(f"M = {m}: {n}" for m, n in per.items()) + " scenarios"
+
+
 def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
            cmd: str) -> tuple[str, dict[str, Any]]:
     ok = [r for r in rows if "error" not in r]
@@ -150,9 +160,9 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
              ("Produced by one command (CPU time of all runs: "
              f"{cpu / 60:.1f} min):"), "", f"    {cmd}", "",
              (f"Durations: V-C {args.vc_duration:g} s, horizon study {args.horizon_duration:g} s,"
-             f" random scenarios {args.random_duration:g} s ({args.replicates} per M, 3"
-             f" levels: {3 * args.replicates} scenarios; shorter than the paper's 150 s and"),
-             "fewer than 30 per M to keep the CPU time of a shared machine in check).", ""]
+              f" random scenarios {args.random_duration:g} s ({_count(ok)}; shorter than the"
+              " paper's 150 s and fewer than 30 per M to keep the CPU time of a shared machine"
+              " in check)."), ""]
     # V-C
     lines += ["## Sec. V-C", "", ("| scenario | controller | heat cost | T_f [s] | T_n | T_o |"
               " V [m/s] | solve CPU median [ms] |"), "|---|---|---|---|---|---|---|---|"]
@@ -167,7 +177,8 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
     # random
     rand = [r for r in ok if r["group"] == "random"]
     by = {(r["scenario"], r["policy"]): r for r in rand}
-    scen = sorted({r["scenario"] for r in rand})
+    scen = sorted(s for s in {r["scenario"] for r in rand}  # paired: every controller ran
+                  if all((s, pol) in by for pol in CONTROLLERS))
     lines += ["## Random three-UAV scenarios", "",
               "Mean over the scenarios with its 95 % t interval.", "",
               "| M | controller | heat cost | T_f [s] | T_n | T_o | V [m/s] |",
@@ -264,6 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     todo = [] if args.report_only else [
         t for t in todo if _key(t[0], t[1], t[3], t[4], t[5]) not in have
         and (args.groups is None or t[0] in args.groups)]
+    if args.report_only and not any(r["group"] == "learned" for r in rows):
+        rows.append(run(next(t for t in tasks(args) if t[0] == "learned")))  # a quick check
     c0 = time.process_time()
     with ProcessPoolExecutor(max_workers=args.workers) as pool, open(jsonl, "a") as log:
         for fut in as_completed([pool.submit(run, t) for t in todo]):
@@ -276,7 +289,10 @@ def main(argv: list[str] | None = None) -> int:
     rows.sort(key=lambda r: order.get(_key(r["group"], r["scenario"], r["policy"],
                                            r.get("duration", 1.0), r["horizon"]), 1 << 30))
     cpu = sum(r.get("cpu_time", 0.0) for r in rows) + time.process_time() - c0
-    cmd = "python scripts/central_study.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    cmd = (f"python scripts/central_study.py --out {args.out} --vc-duration {args.vc_duration:g}"
+           f" --horizon-duration {args.horizon_duration:g} --random-duration"
+           f" {args.random_duration:g} --replicates {args.replicates} --horizons "
+           + " ".join(f"{h:g}" for h in args.horizons) + f" --workers {args.workers}")
     text, summary = report(rows, args, cpu, cmd)
     out.write_text(text)
     try:
