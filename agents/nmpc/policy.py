@@ -21,7 +21,8 @@ from heatmon_env.info_arrays import others_array
 from heatmon_env.scenario_solver import check_solver_options
 
 from ..base import Policy, SolverStats, register_policy
-from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_speed
+from ..deadlock import (DeadlockMonitor, deadlock_config, monitor_for, planned_heading,
+                        planned_speed)
 from ..validation import validate_options
 from .calls import BufferedCall
 from .config import NMPCConfig, scenario_settings
@@ -105,7 +106,8 @@ class NMPCPolicy(Policy):
     deadlock : agents.deadlock.DeadlockConfig, mapping or bool, optional
         Stall detection and escape (:mod:`agents.deadlock`): the escape scales the POI
         weights of H the problem is given (parameters only, the problem is unchanged).
-        Default: detect and count (``stats().extra["deadlock"]``), change nothing.
+        Default: escape (it fires on no packaged paper config: their runs equal ``mode:
+        detect``, which counts stalls and changes nothing).
     stats : {"lean", "full"}
         What ``stats()`` records beyond the solve times, iterations, status and success
         of each solve. ``"lean"`` (the default): nothing that costs an evaluation.
@@ -338,7 +340,8 @@ class NMPCPolicy(Policy):
                 rank = np.where(active, self._h * np.asarray(info["xi"], float) ** 2, -np.inf)
         self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
                                            info["xi"], self._h, priority=rank, poi_xy=poi_xy,
-                                           intent=planned_speed(info, self._horizon))
+                                           intent=planned_speed(info, self._horizon),
+                                           heading=planned_heading(info))
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0
