@@ -2,9 +2,12 @@
 
 :class:`BatchStallDetector` is :class:`agents.deadlock.StallDetector` for an array of
 robots (the agents of the copies of a batched env), which all sample at the same times:
-the same samples give the same detections. Only the detection is batched; a policy in
-``escape`` mode changes what its controller sees, per robot, and runs unbatched
-(:func:`batchable`).
+the same samples give the same detections. Only the detection is batched: it is the plain
+rule (speed, intent and total cost over the window), of which the per-robot rule, which also
+asks the pull of the POIs ahead to grow, detects a subset. A robot whose plain rule never
+fires therefore has no detection and no escape in the per-robot policy either, and its run
+is the same in every mode; a copy with a detection (:meth:`BatchStallDetector.detected`) is
+run again by itself, so the batch never answers for a stall.
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ F = NDArray[np.float64]
 
 
 def batchable(config: DeadlockConfig) -> bool:
-    """Whether a policy with this deadlock setting can act batched (off or detect only)."""
-    return config.mode in ("off", "detect")
+    """Whether a policy with this deadlock setting can act batched: every mode, since a copy
+    with a stall is run again by itself (module docstring)."""
+    return config.mode in ("off", "detect", "escape")
 
 
 class BatchStallDetector:
@@ -88,6 +92,10 @@ class BatchStallDetector:
         self.detections += hit
         start[hit] = -1
         return hit
+
+    def detected(self, copy: int) -> bool:
+        """Whether any robot of copy ``copy`` (the first axis) had a detection."""
+        return bool(np.any(self.detections[copy]))
 
     def stats(self, index: tuple[int, ...]) -> dict[str, Any]:
         """``DeadlockStats.as_dict()`` of one robot (detect mode: no escapes)."""

@@ -60,7 +60,7 @@ def test_tasks_the_batch_cannot_take_run_alone(tmp_path):
     assert {batch_key(t) for t in tasks} == {None}  # kept trajectories: the per-run file
     tasks = cp.build_tasks(design)
     esc = [t for t in tasks if t.controller == "esc"]
-    rows = run_batch(esc)  # the batched PTF refuses the escape: each run by itself
+    rows = run_batch(esc)  # the batched PTF runs the escape's detection; no stall: batched
     assert [r.run_id for r in rows] == [t.run_id for t in esc]
     for row, task in zip(rows, esc):
         assert row.error is None
@@ -84,3 +84,21 @@ def test_campaign_batched_store_equals_per_run_store(tmp_path):
     again = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
                             analyze_at_end=False, batch=3)
     assert again["skipped"] == 12 and again["done"] == 0
+
+
+def test_a_copy_whose_robot_stalls_is_run_by_itself():
+    # a detector that fires at once (any speed counts as slow, no rise needed): every copy
+    # stalls, so each row must be the per-run path's, escape included
+    hair = {"mode": "escape", "speed": 100.0, "window": 0.5, "require_intent": False,
+            "heading_angle": 180.0}
+    design = _design(controllers=[{"name": "esc", "policy": "ptf",
+                                   "kwargs": {"deadlock": hair}}], M=[3], replicates=2)
+    tasks = cp.build_tasks(design)
+    assert len({batch_key(t) for t in tasks}) == 1 and None not in {batch_key(t) for t in tasks}
+    rows = run_batch(tasks)
+    for row, task in zip(rows, tasks):
+        one = cp.run_one(task)
+        assert row.error is None and one.error is None
+        assert row.T_o == pytest.approx(one.T_o, rel=1e-12)
+        assert _stats_without_times(row) == _stats_without_times(one)
+        assert row.stats["uav_0.deadlock_detections"] > 0  # the per-run policy's detector

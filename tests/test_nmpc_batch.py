@@ -56,5 +56,6 @@ def test_batched_nmpc_refuses_what_it_does_not_batch():
     benv = BatchHeatMonitoringEnv("campaign_scenario", 1, "bezier")
     with pytest.raises(ValueError, match="solver"):
         BatchNMPC(solver="sqp").reset(benv)
-    with pytest.raises(ValueError, match="deadlock.mode"):
-        BatchNMPC(deadlock=True).reset(benv)
+    pol = BatchNMPC(deadlock=True)  # the escape: detected in the batch, a stall run alone
+    pol.reset(benv)
+    assert not pol.rerun(0)

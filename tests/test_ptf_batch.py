@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import heatmon_env
-from agents.deadlock import DeadlockConfig, StallDetector
+from agents.deadlock import DeadlockConfig, StallDetector, deadlock_config
 from agents.deadlock_batch import BatchStallDetector
 from agents.ptf import PTFPolicy
 from agents.ptf.batch import BatchPTF
@@ -18,7 +18,8 @@ CASES = [
     ("campaign_scenario", {"visit": "soft", "rise": "saturating", "w0": "heat", "k": 5}),
     ("campaign_scenario", {"rewards": "heat", "width": 1.0, "k": 3, "v_max": 1.2}),
     ("three_uav_kd1", {"repulsion": 0.8, "repulsion_width": 0.7, "k": 20,
-                       "deadlock": {"window": 0.2, "speed": 0.3, "intent_speed": 0.05}}),
+                       "deadlock": {"mode": "detect", "window": 0.2, "speed": 0.3,
+                                    "intent_speed": 0.05, "heading_angle": 180.0}}),
     ("three_uav_kd1", {"rewards": "heat", "heat_scale": 0.5, "deadlock": False, "z_ref": 1.5}),
 ]
 
@@ -103,6 +104,11 @@ def test_batched_stall_detector_equals_scalar():
     assert batch.detections.tolist() == [d.detections for d in single]
 
 
-def test_batched_ptf_refuses_escape():
-    with pytest.raises(ValueError, match="deadlock.mode"):
-        BatchPTF(deadlock=True)
+def test_batched_ptf_flags_a_copy_with_a_stall_for_its_own_run():
+    det = BatchStallDetector(deadlock_config(True, "test"), (2, 1))
+    assert not det.detected(0) and not det.detected(1)
+    for k in range(80):  # copy 0 stalls (slow, cost rising); copy 1 flies
+        det.update(0.05 * k, np.array([[0.0], [1.0]]), np.array([[1.0 + k], [1.0 + k]]),
+                   np.array([[1.0], [1.0]]))
+    assert det.detected(0) and not det.detected(1)
+    assert BatchPTF(deadlock=True).config.deadlock.mode == "escape"  # accepted, not refused

@@ -19,9 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from heatmon_env import bezier
-from heatmon_env.scenario import NMPCConfig
 
 from ..base import Policy, SolverStats, TeamPolicy, register_policy
+from ..nmpc.config import NMPCConfig, scenario_settings
 from ..nmpc.solvers import ACCEPTED_STATUSES, quiet_stdout, solver_options
 from ..nmpc.structure import ProblemStructure, nmpc_config, problem_structure
 from ..nmpc.warm_start import MULTISTART_PERIOD
@@ -83,7 +83,7 @@ class CentralNMPC(TeamPolicy):
     ----------
     agents : list of str
     **options
-        Fields of :class:`heatmon_env.scenario.NMPCConfig` applied to every agent over
+        Fields of :class:`agents.nmpc.config.NMPCConfig` applied to every agent over
         its scenario settings, as for :class:`agents.nmpc.NMPCPolicy`; ``solver`` is
         ``"sqp"`` (the default, whatever the scenario sets: the real-time iteration is
         the decentralised problem's) or ``"ipopt"``.
@@ -113,7 +113,7 @@ class CentralNMPC(TeamPolicy):
             raise ValueError(f"agents: must be the scenario's {names}, got {self.agents}")
         self.agents = names
         over = {**self.options, "solver": "sqp", "derivatives": "casadi"}
-        sts = [problem_structure(sc, a, nmpc_config(sc.robots[j].nmpc, over))
+        sts = [problem_structure(sc, a, nmpc_config(scenario_settings(sc, j), over))
                for j, a in enumerate(names)]
         self.problem = build_team_problem(sts, self.solver_name)
         form = self.problem.formulation

@@ -11,8 +11,10 @@ copy and reuses the per-agent code: the candidate scoring of the warm start (eve
 full ``sqp`` solve that answers a failed iteration.
 
 It takes the policy's options (``NMPCPolicy(**options)``) and needs ``solver="rti"``
-compiled (a C compiler) and the deadlock setting ``off`` or ``detect``
-(:func:`batchable_options`); the cost terms the per-agent policy evaluates after each
+compiled (a C compiler) (:func:`batchable_options`). Stalls are detected in the batch
+(:class:`agents.deadlock_batch.BatchStallDetector`); a copy with a detection is to be run
+again by the per-agent policy (:meth:`BatchNMPC.rerun`), so the escape is never batched;
+the cost terms the per-agent policy evaluates after each
 solve for its statistics are not evaluated (they change no action).
 """
 
@@ -50,8 +52,10 @@ def batchable_options(policy: NMPCPolicy) -> str | None:
         return "solver: the batched NMPC runs solver 'rti' only"
     if not pr.functions.compiled:
         return "solver: the batched NMPC needs the compiled real-time iteration (a C compiler)"
+    if getattr(policy, "stats_level", "lean") != "lean":
+        return "stats: the batched NMPC records the lean statistics only"
     if not batchable(policy.deadlock):
-        return "deadlock.mode: the batched NMPC detects stalls but does not escape them"
+        return f"deadlock.mode: the batched NMPC does not run mode {policy.deadlock.mode!r}"
     return None
 
 
@@ -300,6 +304,11 @@ class BatchNMPC:
                 np.array(res["lam_g"]).ravel(), stats)
 
     # ------------------------------------------------------------------ stats
+    def rerun(self, copy: int) -> bool:
+        """Whether copy ``copy`` had a stall detection, so that its run is to be made again
+        by :class:`NMPCPolicy` (whose escape and detection rule the batch does not model)."""
+        return self.detector.detected(copy)
+
     def stats(self, copy: int) -> list[SolverStats]:
         """Copy ``copy``'s :meth:`NMPCPolicy.stats` of each agent, scenario order; each
         copy's solve time is its share (1 / B) of the batched call."""
@@ -315,6 +324,7 @@ class BatchNMPC:
                 "rti_fallbacks": int(ag.fallbacks[copy]), "deadlock": det,
                 "deadlock_detections": det["detections"],
                 "success": [bool(s[copy]) for s in ag.success],
+                "stats_level": "lean",  # the batch evaluates no cost terms nor scores
             }
             if times.size:
                 extra["solve_time_median"] = float(np.median(times))

@@ -5,8 +5,9 @@ copies of a :class:`heatmon_env.vector.BatchHeatMonitoringEnv`: the same rewards
 and saturation, evaluated in the same order (sums over the POIs and the other robots
 are accumulated one term after the other, as numpy reduces the per-agent arrays), so
 its commands equal the per-agent policy's (``tests/test_ptf_batch.py``). What it does
-not batch it refuses at construction: the deadlock escape (detection is batched) and
-POIs that come and go (the batched env has none).
+not batch it refuses at construction: POIs that come and go (the batched env has none).
+Stalls are detected in the batch; a copy with a detection is to be run again by the
+per-agent policy (:meth:`BatchPTF.rerun`), so the escape is never batched.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ class BatchPTF:
     Raises
     ------
     ValueError
-        A bad option (as ``PTFPolicy``), or ``deadlock`` in ``escape`` mode.
+        A bad option (as ``PTFPolicy``).
     """
 
     action_mode = "velocity"
@@ -50,8 +51,8 @@ class BatchPTF:
         base = config.model_dump() if config is not None else {}
         self.config = validate_options(PTFConfig, "BatchPTF", {**base, **options})
         if not batchable(self.config.deadlock):
-            raise ValueError("deadlock.mode: the batched PTF detects stalls but does not"
-                             " escape them; use PTFPolicy per agent for mode 'escape'")
+            raise ValueError(f"deadlock.mode: the batched PTF does not run mode"
+                             f" {self.config.deadlock.mode!r}")
         self.width = np.asarray(self.config.width, float)
         self.w: F | None = None
 
@@ -183,6 +184,12 @@ class BatchPTF:
         self.steps += 1
         v_z = np.clip(c.k_z * (self.z_ref - p[..., 2]), -self.v_z_max, self.v_z_max)
         return np.concatenate([v_xy, v_z[..., None]], axis=-1)
+
+    def rerun(self, copy: int) -> bool:
+        """Whether copy ``copy`` had a stall detection, so that its run is to be made again
+        by :class:`agents.ptf.PTFPolicy` (whose escape and detection rule the batch does not
+        model)."""
+        return self.config.deadlock.mode != "off" and self.detector.detected(copy)
 
     def stats(self, copy: int) -> list[SolverStats]:
         """Copy ``copy``'s :meth:`PTFPolicy.stats` of each agent, scenario order."""

@@ -15,9 +15,11 @@ the solve times) are its share, 1 / B, of the group's.
 A task runs by itself when the batch cannot take it: a policy other than ``nmpc``,
 ``ptf`` and ``hover`` (a learned level), a hook other than the default simulator and
 metrics, ``--keep-trajectories`` (the file is the per-run path's ``Trajectory``), a
-scenario the batched env refuses, an NMPC solver other than the compiled ``rti``, a
-deadlock escape. If a group fails to build or a copy's numbers become non-finite,
-those runs are run again one by one, so each gets the per-run path's row or error.
+scenario the batched env refuses, an NMPC solver other than the compiled ``rti``. If a
+group fails to build, a copy's numbers become non-finite or a copy's robots had a stall
+detection (the escape and the detection rule of :mod:`agents.deadlock` are the per-agent
+policies'), those runs are run again one by one, so each gets the per-run path's row or
+error.
 """
 
 from __future__ import annotations
@@ -101,6 +103,9 @@ class _Hover:
     def stats(self, copy: int) -> list[SolverStats]:
         return [SolverStats() for _ in range(self.N)]
 
+    def rerun(self, copy: int) -> bool:
+        return False  # hovering has no stall detection
+
 
 def _batch_policy(spec: str, kwargs: dict[str, Any]) -> Any:
     if spec == "ptf":
@@ -132,7 +137,8 @@ class _CopyTrajectory:
 
 
 def _simulate(tasks: list[CampaignTask]) -> tuple[list[_CopyTrajectory | None], float]:
-    """Every task of one group as a copy; None for a copy whose numbers became non-finite."""
+    """Every task of one group as a copy; None for a copy to run again by itself (its
+    numbers became non-finite, or a stall was detected)."""
     from heatmon_env.vector import BatchHeatMonitoringEnv
 
     t0 = time.perf_counter()
@@ -182,7 +188,7 @@ def _simulate(tasks: list[CampaignTask]) -> tuple[list[_CopyTrajectory | None], 
     wall = time.perf_counter() - t0
     out: list[_CopyTrajectory | None] = []
     for e in range(B):
-        if bad[e]:
+        if bad[e] or pol.rerun(e):
             out.append(None)
             continue
         out.append(_CopyTrajectory(
@@ -198,7 +204,7 @@ def run_batch(tasks: list[CampaignTask]) -> list[RunResult]:
     """Run one group of :func:`group_tasks` (module docstring); one row per task, in order.
 
     Never raises for a failed run: a group that cannot run batched, and a copy whose
-    numbers became non-finite, are run by :func:`heatmon.campaign.run_one` one by one.
+    numbers became non-finite or whose robots stalled, are run by :func:`heatmon.campaign.run_one` one by one.
 
     Raises
     ------
@@ -234,7 +240,7 @@ def run_batch(tasks: list[CampaignTask]) -> list[RunResult]:
     share = sum(r is not None for r in rows)
     out = []
     for task, row in zip(tasks, rows):
-        if row is None:  # non-finite: the per-run path stops it with its error
+        if row is None:  # non-finite or a stall: the per-run path gives its row or error
             out.append(run_one(task))
             continue
         row.wall_time, row.cpu_time, row.finished_at = wall / share, cpu / share, done
