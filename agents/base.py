@@ -155,9 +155,6 @@ POLICIES: dict[str, type[Policy]] = {}
 #: Entry-point group through which installed packages add policies (named after the
 #: distribution, as pyproject.toml declares it).
 ENTRY_POINTS = "heatmon.policies"
-#: Policies of this package found even where its entry points are not installed (an
-#: installation older than the policy).
-BUILTIN = {"central": "agents.central:CentralNMPCPolicy"}
 
 
 def register_policy(name: str) -> Callable[[type[Policy]], type[Policy]]:
@@ -189,7 +186,7 @@ def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
 
 def available_policies() -> list[str]:
     """Names :func:`make_policy` accepts: the registered ones and the installed entry points."""
-    return sorted(set(POLICIES) | set(_entry_points()) | set(BUILTIN))
+    return sorted(set(POLICIES) | set(_entry_points()))
 
 
 def policy_class(name: str) -> type[Policy]:
@@ -203,8 +200,6 @@ def policy_class(name: str) -> type[Policy]:
     """
     if name not in POLICIES:
         ep = _entry_points().get(name)
-        if ep is None and name in BUILTIN:  # this package's own, when not installed as such
-            ep = importlib.metadata.EntryPoint(name, BUILTIN[name], ENTRY_POINTS)
         if ep is None:
             raise ValueError(f"policy: must be one of {available_policies()} (learned as"
                              f" learned:PATH), got {name!r}")

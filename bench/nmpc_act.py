@@ -31,7 +31,7 @@ import heatmon_env
 from agents.base import make_policy
 from agents.nmpc.calls import BufferedCall
 
-RESULTS = Path("runs") / "bench" / "nmpc_act.json"
+RESULTS = "runs/bench/nmpc_act.json"
 
 
 class _Timed(BufferedCall):
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per loop")
     ap.add_argument("--stats", default="default", choices=["lean", "full", "default"],
                     help="the policy's statistics level (default: the policy's own default)")
-    ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     rows = [closed_loop(c, args.duration, args.stats) for c in args.configs.split(",")]
     print("| config | agents | stats | act µs | solve µs | scorer µs | cost terms µs | rest µs |"

@@ -164,12 +164,13 @@ def _statements(pap: dict, dfl: dict) -> list[str]:
         out.append(
             "- **V-A, the zone over the central POI** (not printed by the paper, which does not"
             " give the zone's centre): a 1 m zone there leaves 0.25 m gaps in the 2.5 m wide"
-            " map and the UAV stalls at the zone's edge: T_f ="
-            f" {a['T_f']:.1f} s, V = {a['V']:.3f} m/s with the paper's rows ({b['T_f']:.1f} s,"
-            f" {b['V']:.3f} m/s with the defaults), visits per POI"
-            f" {' '.join(map(str, a['visits_i']))}. `single_uav_nofly` therefore places the"
-            " zone over the corner POI 5; the deadlock escape of `extensions.md` addresses"
-            " the central placement.")
+            " map, and without the deadlock escape the UAV stalls at the zone's edge"
+            " (`extensions.md`, \"Deadlock detection and escape\"). With the escape, on by"
+            f" default: T_f = {a['T_f']:.1f} s, V = {a['V']:.3f} m/s, visits per POI"
+            f" {' '.join(map(str, a['visits_i']))} with the paper's rows; T_f ="
+            f" {b['T_f']:.1f} s, V = {b['V']:.3f} m/s, visits"
+            f" {' '.join(map(str, b['visits_i']))} with the defaults (POI 3 lies inside the"
+            " zone). `single_uav_nofly` places the zone over the corner POI 5, as Fig. 5.")
     a, b = pap.get("uav_ugv"), dfl.get("uav_ugv")
     if a and b:
         out.append(

@@ -109,12 +109,3 @@ def test_teams_the_joint_problem_cannot_hold_are_refused():
         env = parallel_env(sc, action_mode="bezier", info_mode="structured")
         env.reset(seed=0)
         make_policy("central", ["uav_0"]).reset(env, seed=0)
-
-
-def test_the_name_resolves_where_the_entry_points_predate_it(monkeypatch):
-    import agents.base as base
-
-    monkeypatch.setattr(base, "POLICIES", {})
-    monkeypatch.setattr(base, "_entry_points", dict)  # an installation without "central"
-    assert "central" in base.available_policies()
-    assert isinstance(make_policy("central", ["uav_0", "uav_1"]), CentralNMPC)

@@ -334,7 +334,7 @@ CRAFTED = {  # name: (how the shipped folder is changed, what the line says)
     "norm_obs_text": (lambda d: _edit_config(d, norm_obs="yes"),
                       "train_config.json: norm_obs: must be a valid boolean"),
     "poi_order": (lambda d: _edit_config(d, poi_order="bogus"),
-                  "train_config.json: poi_order: must be 'env' or 'heat'"),
+                  "train_config.json: poi_order: must be 'env', 'heat' or 'set'"),
     "n_pois": (lambda d: _edit_config(d, n_pois=50), "train_config.json: n_pois: must be in"
                " [1, 5] with poi_order 'heat'"),
     "no_shape": (lambda d: _edit_config(d, observation_shape=[]),
@@ -397,7 +397,7 @@ def test_a_crafted_model_folder_on_the_command_line(capsys, tmp_path):
 
 # --------------------------------------------------- 10. campaign errors found at load
 @pytest.mark.parametrize(("change", "says"), [
-    ({"controllers": ["hover", "nmpx"]}, "controllers[1].policy: must be one of ['hover',"),
+    ({"controllers": ["hover", "nmpx"]}, "controllers[1].policy: must be one of ['central', 'hover',"),
     ({"controllers": [{"policy": "ptf", "kwargs": {"k": -1}}]},
      "controllers[0].kwargs: ptf: PTFPolicy: k: must be greater than 0, got -1"),
     ({"controllers": [{"policy": "hover", "kwargs": {"bogus": 1}}]},

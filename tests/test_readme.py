@@ -53,6 +53,8 @@ def test_readme_commands_write_only_under_runs():
             outs.append(args.out or f"runs/{args.algo}")  # heatmon.cli.train's default
         elif args.command == "analyze":
             outs.append(args.dir)
+        elif args.command == "plot":  # draws into the run's own folder
+            outs.append(args.run_dir)
         elif getattr(args, "out", None) is not None:
             outs.append(args.out)
         else:
