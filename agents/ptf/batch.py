@@ -21,6 +21,7 @@ from ..base import SolverStats
 from ..deadlock_batch import BatchStallDetector, batchable
 from ..validation import validate_options
 from .config import PTFConfig
+from .policy import reward_rate
 
 if TYPE_CHECKING:  # pragma: no cover
     from heatmon_env.vector import BatchHeatMonitoringEnv
@@ -116,13 +117,7 @@ class BatchPTF:
             else:
                 cov = np.exp(-l2 / (2 * max(self.radius, 1e-9) ** 2))
             cov = cov[:, None, :]
-            if c.rise == "linear":
-                a = c.alpha * (1 - cov) + c.beta * cov * c.w_min
-                b = c.beta * cov
-            else:
-                a = c.alpha * (1 - cov) * c.w_max + c.beta * cov * c.w_min
-                b = c.alpha * (1 - cov) + c.beta * cov
-            a, b = np.broadcast_arrays(a, b)
+            a, b = np.broadcast_arrays(*reward_rate(c, cov))
             pos = b > 0
             w_inf = np.where(pos, a / np.where(pos, b, 1.0), 0.0)
             self.w = np.where(pos, w_inf + (self.w - w_inf) * np.exp(-b * dt), self.w + a * dt)

@@ -18,9 +18,18 @@ from .config import PTFConfig
 if TYPE_CHECKING:  # pragma: no cover
     from heatmon_env.parallel import HeatMonitoringEnv
 
-__all__ = ["PTFPolicy"]
+__all__ = ["PTFPolicy", "reward_rate"]
 
 F = NDArray[np.float64]
+
+
+def reward_rate(c: PTFConfig, cov: NDArray[np.float64]) -> tuple[Any, Any]:
+    """The reward dynamics w' = a - b w of the PTF at coverage ``cov`` (any shape): its
+    ``(a, b)``, for the ``linear`` or the ``saturating`` rise."""
+    if c.rise == "linear":
+        return c.alpha * (1 - cov) + c.beta * cov * c.w_min, c.beta * cov
+    return (c.alpha * (1 - cov) * c.w_max + c.beta * cov * c.w_min,
+            c.alpha * (1 - cov) + c.beta * cov)
 
 
 @register_policy("ptf")
@@ -208,12 +217,7 @@ class PTFPolicy(Policy):
             else:
                 cov = np.exp(-l2 / (2 * max(self.radius, 1e-9) ** 2))
             # w' = a - b w with the coverage held over the period, integrated exactly
-            if c.rise == "linear":
-                a = c.alpha * (1 - cov) + c.beta * cov * c.w_min
-                b = c.beta * cov
-            else:
-                a = c.alpha * (1 - cov) * c.w_max + c.beta * cov * c.w_min
-                b = c.alpha * (1 - cov) + c.beta * cov
+            a, b = reward_rate(c, cov)
             pos = b > 0
             w_inf = np.where(pos, a / np.where(pos, b, 1.0), 0.0)
             self.w = np.where(pos, w_inf + (self.w - w_inf) * np.exp(-b * dt), self.w + a * dt)
