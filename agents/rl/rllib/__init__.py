@@ -13,12 +13,13 @@ default on one machine.
 from importlib import import_module
 from typing import Any
 
-__all__ = ["HeatmonVectorEnv", "RLlibBatchedEnv", "RLlibTrainConfig", "make_vector_env", "pettingzoo_env",
-           "ppo_config", "train_rllib"]
+__all__ = ["HeatmonVectorEnv", "RLlibBatchedEnv", "RLlibTrainConfig", "make_rllib_config",
+           "make_vector_env", "pettingzoo_env", "ppo_config", "train_rllib"]
 
 _WHERE = {"HeatmonVectorEnv": ".env", "RLlibBatchedEnv": ".env",
           "make_vector_env": ".env", "pettingzoo_env": ".env",
-          "RLlibTrainConfig": ".train", "ppo_config": ".train", "train_rllib": ".train"}
+          "RLlibTrainConfig": ".train", "make_rllib_config": ".train",
+          "ppo_config": ".train", "train_rllib": ".train"}
 
 
 def __getattr__(name: str) -> Any:

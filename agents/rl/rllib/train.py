@@ -21,13 +21,13 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from heatmon_env.scenario import load_scenario
 
 from .env import HeatmonVectorEnv, RLlibBatchedEnv
 
-__all__ = ["RLlibTrainConfig", "ppo_config", "train_rllib"]
+__all__ = ["RLlibTrainConfig", "make_rllib_config", "ppo_config", "train_rllib"]
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +74,20 @@ class RLlibTrainConfig(BaseModel):
     def train_batch(self) -> int:
         return self.rollout_length * self.n_copies * self.n_agents() * max(1,
                                                                            self.num_env_runners)
+
+
+def make_rllib_config(**settings: Any) -> RLlibTrainConfig:
+    """A validated :class:`RLlibTrainConfig`, or a one-line ``ValueError`` naming the field."""
+    try:
+        return RLlibTrainConfig.model_validate(settings)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        if err["type"] == "extra_forbidden":
+            raise ValueError(f"{loc}: unknown setting; allowed:"
+                             f" {', '.join(RLlibTrainConfig.model_fields)}") from None
+        msg = err["msg"].removeprefix("Value error, ").replace("Input should be", "must be", 1)
+        raise ValueError(f"{loc}: {msg}, got {err.get('input')!r}") from None
 
 
 def _obs_filter(env: Any, spaces: Any, device: Any) -> Any:
@@ -167,7 +181,7 @@ def train_rllib(cfg: RLlibTrainConfig | dict[str, Any]) -> dict[str, Any]:
     """
     import ray
 
-    cfg = cfg if isinstance(cfg, RLlibTrainConfig) else RLlibTrainConfig(**cfg)
+    cfg = cfg if isinstance(cfg, RLlibTrainConfig) else make_rllib_config(**cfg)
     started = not ray.is_initialized()
     if started:  # a local cluster, or the one at cfg.address; stopped again at the end
         ray.init(address=cfg.address, include_dashboard=False, log_to_driver=False)
