@@ -83,6 +83,16 @@ def test_rllib_settings_refuse_bad_values_in_one_line(settings, message):
     assert "\n" not in str(err.value)
 
 
+def test_cli_engine_rllib_refuses_the_sb3_only_options(capsys):
+    from heatmon.cli import main
+
+    code = main(["train", "--engine", "rllib", "--config", "single_uav", "--timesteps", "10",
+                 "--algo", "sac", "--keep", "best"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == ["heatmon train: error: --engine rllib: --algo, --keep not"
+                                 " supported (SB3 path only)"]
+
+
 @pytest.mark.slow  # a Ray cluster's start and two env-runner processes
 def test_ppo_on_a_local_cluster_with_two_env_runners(tmp_path):
     """Two iterations of PPO with 2 env-runner processes of B = 2 copies each: every

@@ -17,6 +17,8 @@ from agents.rl.train import ALGOS, train_from_config
 from .common import UsageError, check_number, parse_pairs
 from .extras import plain
 from .interrupts import StopOnSigint, exit_code
+from .train_rllib import add_arguments as _rllib_arguments
+from .train_rllib import run_rllib
 
 __all__ = ["register"]
 
@@ -106,6 +108,8 @@ def _check(args: argparse.Namespace) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     _check(args)
+    if getattr(args, "engine", "sb3") == "rllib":
+        return run_rllib(args)
     try:
         cfg = make_config(**_settings(args))
     except ValueError as err:
@@ -227,4 +231,5 @@ def register(subparsers: Any) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="scenario override, e.g. --set pois.random.count=7")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _rllib_arguments(p)
     p.set_defaults(func=_run)
