@@ -89,8 +89,9 @@ def test_cli_engine_rllib_refuses_the_sb3_only_options(capsys):
     code = main(["train", "--engine", "rllib", "--config", "single_uav", "--timesteps", "10",
                  "--algo", "sac", "--keep", "best"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and err == ["heatmon train: error: --engine rllib: --algo, --keep not"
-                                 " supported (SB3 path only)"]
+    assert code == 2
+    want = "heatmon train: error: --engine rllib: --algo, --keep not supported (SB3 path only)"
+    assert err == [want]
 
 
 @pytest.mark.slow  # a Ray cluster's start and two env-runner processes

@@ -15,7 +15,7 @@ agent of every copy, one ``step`` per control period of all ``B`` copies.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -59,7 +59,7 @@ class HeatmonVectorEnv(gymnasium.vector.VectorEnv):
     ``reset(seed=s)`` seeds copy ``e`` with ``s + e``.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, scenario: Any, n_copies: int, action_mode: str = "velocity",
                  action_hold: int = 1, time_feature: bool = True, poi_order: str = "env",
