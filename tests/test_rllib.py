@@ -71,6 +71,17 @@ def test_rllib_env_config_is_checked_in_one_line():
         HeatmonVectorEnv("single_uav", 0)
 
 
+def test_rllib_env_runners_draw_disjoint_seeds():
+    """RLlib seeds env runner i with seed + i; runner seed 5 gives its two copies the seeds
+    10, 11 and seed 6 the seeds 12, 13 (random POIs: the draws differ)."""
+    env = RLlibBatchedEnv({"scenario": "campaign_scenario", "num_envs": 2})
+    plain = HeatmonVectorEnv("campaign_scenario", 4)
+    o4 = plain.reset(seed=10)[0]  # copies seeded 10 .. 13
+    np.testing.assert_array_equal(env.reset(seed=5)[0], o4[:2])
+    np.testing.assert_array_equal(env.reset(seed=[6, 6])[0], o4[2:])
+    assert len({row.tobytes() for row in o4}) == 4
+
+
 @pytest.mark.parametrize("settings, message", [
     ({"lr": math.nan}, r"^lr: .*got nan$"),
     ({"gamma": math.inf}, r"^gamma: .*got inf$"),

@@ -135,6 +135,9 @@ class RLlibBatchedEnv(HeatmonVectorEnv):
     ``env_config`` holds the :data:`ENV_KEYS` and ``num_envs`` (RLlib sets it to
     ``num_envs_per_env_runner``), which must be a multiple of the scenario's number of
     agents N: ``B = num_envs / N`` copies.
+
+    RLlib seeds env runner ``i`` with ``seed + i``; ``reset(seed=s)`` seeds copy ``e`` with
+    ``s B + e``, so the runners' copies draw disjoint seeds.
     """
 
     def __init__(self, env_config: Mapping[str, Any]) -> None:
@@ -145,6 +148,13 @@ class RLlibBatchedEnv(HeatmonVectorEnv):
             raise ValueError(f"num_envs_per_env_runner: must be a multiple of the scenario's"
                              f" {n} agents (B copies x {n}), got {n_slots!r}")
         super().__init__(kw.pop("scenario"), int(n_slots) // n, **kw)
+
+    def reset(self, *, seed: int | list[int] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        if isinstance(seed, (list, tuple)):
+            seed = seed[0]
+        return super().reset(seed=None if seed is None else int(seed) * self.n_copies,
+                             options=options)
 
 
 def make_vector_env(env_config: Mapping[str, Any]) -> RLlibBatchedEnv:
