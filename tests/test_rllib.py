@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -92,6 +94,14 @@ def test_rllib_settings_refuse_bad_values_in_one_line(settings, message):
     with pytest.raises(ValueError, match=message) as err:
         make_rllib_config(scenario="single_uav", **settings)
     assert "\n" not in str(err.value)
+
+
+def test_only_the_rllib_package_imports_ray():
+    root = Path(__file__).resolve().parent.parent
+    pattern = re.compile(r"^\s*(import ray\b|from ray\b)", re.MULTILINE)
+    found = sorted(str(p.relative_to(root)) for pkg in ("heatmon_env", "agents", "heatmon")
+                   for p in (root / pkg).rglob("*.py") if pattern.search(p.read_text()))
+    assert found and all(f.startswith("agents/rl/rllib/") for f in found), found
 
 
 def test_cli_engine_rllib_refuses_the_sb3_only_options(capsys):

@@ -9,6 +9,7 @@ runner, ``--n-steps``: decisions per slot per iteration, ``--batch-size``: the m
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
 from typing import Any
 
@@ -44,15 +45,10 @@ def run_rllib(args: argparse.Namespace) -> int:
         raise UsageError(f"--engine rllib: {flags} not supported (SB3 path only)")
     if args.config is None or args.timesteps is None:
         raise UsageError("--engine rllib: give --config and --timesteps")
-    try:
-        import ray  # noqa: F401 - the extra's test before any work
+    if importlib.util.find_spec("ray") is None:  # the extra, checked before any work
+        raise UsageError("--engine rllib: needs the rllib extra: pip install 'heatmon[rllib]'")
+    from agents.rl.rllib.train import make_rllib_config, train_rllib
 
-        from agents.rl.rllib.train import make_rllib_config, train_rllib
-    except ModuleNotFoundError as err:
-        if (err.name or "").split(".")[0] != "ray":
-            raise
-        raise UsageError("--engine rllib: needs the rllib extra:"
-                         " pip install 'heatmon[rllib]'") from None
     settings: dict[str, Any] = {
         "scenario": args.config, "seed": args.seed, "action_mode": args.action_mode,
         "action_hold": args.action_hold, "duration": args.duration, "gamma": args.gamma,
