@@ -87,7 +87,7 @@ class HeatmonVectorEnv(gymnasium.vector.VectorEnv):
 
     def reset(self, *, seed: int | list[int] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset every copy; a list of seeds gives copy ``e`` the seed of slot ``e N``."""
+        """Reset every copy (copy ``e`` seeded ``seed + e``; of a list of seeds, the first)."""
         if isinstance(seed, (list, tuple)):
             seed = seed[0]
         if seed is not None:
