@@ -115,7 +115,9 @@ class HeatmonVectorEnv(gymnasium.vector.VectorEnv):
         return obs, rew.astype(np.float32), self._false.copy(), done.astype(bool), {}
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.venv.close()
+        venv = getattr(self, "venv", None)  # None when the constructor refused its input
+        if venv is not None:
+            venv.close()
 
 
 def _settings(env_config: Mapping[str, Any]) -> dict[str, Any]:
