@@ -16,7 +16,8 @@ One env-step is one control period of one copy (its N agents act in the same env
 the batched runner's count is its slot steps over N. The machine is shared, so the runners
 are measured interleaved by this process's CPU time (torch on one thread): each of
 ``--rounds`` rounds samples each runner for ``seconds / rounds`` s of CPU; the ratio is
-taken over the same rounds. Writes ``--out`` (default ``runs/bench/rllib_throughput.json``).
+taken over the same rounds. Writes ``--out`` (default ``runs/bench/rllib_throughput.json``;
+``bench/results/rllib_throughput.json`` holds the reference figures of docs/learned.md).
 """
 
 from __future__ import annotations
