@@ -31,6 +31,7 @@ from .events import POISchedule
 from .heat import l_max_for_area
 from .period import build_heat_integrator, build_uav_period, build_uav_step, reference_weights
 from .period_compiled import JIT_AFTER, PeriodCompiler
+from .period_sparse import SPARSE_AFTER, NeighbourPeriod
 from .robots import BufferedFunction, Team
 from .safety import SafetyFilter
 from .safety.monitor import Monitor
@@ -71,10 +72,14 @@ class World:
         from the first period, ``"vm"`` interpreted by CasADi always. Same results.
     jit_after : int
         Periods ``"auto"`` runs interpreted before it turns to the compiled period.
+    sparse_after : int
+        A team of more UAVs than this with a safety layer runs its periods in numpy with
+        the neighbour test (:class:`heatmon_env.period_sparse.NeighbourPeriod`, backend
+        ``"neighbour"``) instead of the fused period.
     """
 
     def __init__(self, scenario: Scenario, backend: str = "auto",
-                 jit_after: int = JIT_AFTER) -> None:
+                 jit_after: int = JIT_AFTER, sparse_after: int = SPARSE_AFTER) -> None:
         self.scenario = scenario
         self.team = Team(scenario)
         self.safety = SafetyFilter(scenario, self.team)
@@ -91,7 +96,11 @@ class World:
         self.battery = Battery.of(scenario, self.team, self.safety)  # energy: step by step
         self._fused = self.team.symbolic and self.battery is None  # every plant symbolic
         self._period_fn: BufferedFunction | None = None
-        self._compiler = PeriodCompiler(self, backend if self._fused else "vm", jit_after)
+        # large teams with a safety layer: numpy with the neighbour test (built on first use)
+        self._neighbour = self._fused and self.use_safety and self.n > sparse_after
+        self._sparse: NeighbourPeriod | None = None
+        self._compiler = PeriodCompiler(
+            self, backend if self._fused and not self._neighbour else "vm", jit_after)
         self._tail = np.zeros(9 * self.m)
         self._b0, self._b1, self._b2 = reference_weights(self.n_sub, self.dt, self.horizon)
         self._pos = np.zeros((2 * self.n_sub + 1, self.n, 2))
@@ -170,10 +179,13 @@ class World:
 
     @property
     def backend(self) -> str:
-        """What evaluates the fused period now: ``"compiled"``, ``"vm"`` or, for teams
+        """What evaluates the fused period now: ``"compiled"``, ``"vm"``, for large teams
+        ``"neighbour"`` (:class:`heatmon_env.period_sparse.NeighbourPeriod`) or, for teams
         with UGVs or batteries, ``"loop"`` (physics steps one by one)."""
         if not self._fused:
             return "loop"
+        if self._neighbour:
+            return "neighbour"
         f = self._period_fn
         return "compiled" if f is not None and f.f.class_name() == "External" else "vm"
 
@@ -197,7 +209,12 @@ class World:
         if self.battery is not None:  # an absent robot issues nothing
             self.battery.hold_absent(cp, new_period=True)
         self.control_points = cp
-        res = self._step_fused(cp) if self._fused else None
+        if self._neighbour:
+            if self._sparse is None:
+                self._sparse = NeighbourPeriod(self)
+            res = self._sparse.step(cp)
+        else:
+            res = self._step_fused(cp) if self._fused else None
         if res is None:
             res = self._step_loop(cp)
         st = self.safety.stats

@@ -14,6 +14,13 @@ decides it in the fused period:
   strictly is that solution already (the unconstrained candidate) and is not solved;
 * a copy in which some part has no certified candidate is reported as not ``found``: the
   caller redoes that copy's period with the scalar world (OSQP, coupled pairs, brake).
+
+With ``keep`` (:class:`heatmon_env.safety.neighbours.NeighbourTest`), the collision rows
+of pairs proven out of range for the period are not evaluated (``h`` is ``+inf`` there,
+the row ``0 x <= BIG``). A part with more than :data:`EXACT_ROWS` general rows is solved
+on the rows that can bind inside its box only (a row that holds on the whole box cannot
+change the solution), padded with empty rows to one size per call; more than
+:data:`MAX_ROWS` such rows: no candidate is certified (the caller decides).
 """
 
 from __future__ import annotations
@@ -29,6 +36,9 @@ from ..safety.rows import (BarrierRows, boundary_row, braking_row, braking_wall_
 __all__ = ["BatchBarriers"]
 
 F = NDArray[np.float64]
+EXACT_ROWS = 3  #: general rows up to which a part is solved on all its rows
+MAX_ROWS = 8  #: rows that can bind up to which a part is solved exactly
+BIG = 1e300  #: right-hand side of a row that is not evaluated
 
 
 class BatchBarriers:
@@ -109,8 +119,9 @@ class BatchBarriers:
                         self._A0[i, k] = 1.0 if upper else -1.0  # (24): one component
                         self._walls[(upper, braking, cubic)] = (i, j, k, bound)
 
-    def rows(self, p: F, v: F) -> tuple[F, F, F]:
-        """Every row at the states ``p``, ``v`` (B, N, 3).
+    def rows(self, p: F, v: F, keep: NDArray[np.bool_] | None = None) -> tuple[F, F, F]:
+        """Every row at the states ``p``, ``v`` (B, N, 3); with ``keep`` (B, n_cbf), the
+        collision rows no copy keeps are not evaluated (``0 x <= BIG``, ``h = inf``).
 
         Returns
         -------
@@ -128,6 +139,13 @@ class BatchBarriers:
         h = np.zeros((B, self.n_cbf))
         D, dt = t.d_safe, t.dt
         for (rel, cubic), (i, j, k, al, share) in self._col.items():
+            if keep is not None:
+                sel = keep[:, i].any(axis=0)
+                if not sel.all():
+                    b[:, i[~sel]], h[:, i[~sel]] = BIG, np.inf
+                    i, j, k, al, share = i[sel], j[sel], k[sel], al[sel], share[sel]
+                if not i.size:
+                    continue
             if rel:
                 a_, b_, h_ = braking_row(P[:, :, j] - P[:, :, k], V[:, :, j] - V[:, :, k], al,
                                          share, D, t.gamma_b[j], cubic, dt)
@@ -158,14 +176,16 @@ class BatchBarriers:
         return A, b, h
 
     # ------------------------------------------------------------------ the QP
-    def filter(self, p: F, v: F, u_nom: F) -> tuple[F, NDArray[np.bool_], NDArray[np.bool_],
-                                                     NDArray[np.int64], F]:
+    def filter(self, p: F, v: F, u_nom: F, keep: NDArray[np.bool_] | None = None,
+               ) -> tuple[F, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int64], F]:
         """Safe inputs of every copy, as the fused period computes them.
 
         Parameters
         ----------
         p, v, u_nom : ndarray, shape (B, N, 3)
             States and the trackers' nominal accelerations.
+        keep : ndarray of bool, shape (B, n_cbf), optional
+            The rows to evaluate (:meth:`rows`); all when None.
 
         Returns
         -------
@@ -179,8 +199,13 @@ class BatchBarriers:
             1 where a solved QP changed the robot's input by more than 1e-6.
         h : ndarray, shape (B, n_cbf)
             Barrier values.
+
+        The parts with no certified candidate are left in :attr:`unsolved` (copies and
+        robots, with the rows at this state in :attr:`last_rows`).
         """
-        A, b, h = self.rows(p, v)
+        A, b, h = self.rows(p, v, keep)
+        self.last_rows = (A, b)
+        self.unsolved: tuple[NDArray[np.int64], NDArray[np.int64]] = (np.zeros(0, int),) * 2
         B = p.shape[0]
         R = self._rob
         u = u_nom.copy()
@@ -203,6 +228,9 @@ class BatchBarriers:
                 ok, x = self._solve(part, ci, mi, A, b, u_nom)
                 found[ci[~ok]] = False
                 u[ci, R[members[mi]]] = x
+                if not ok.all():
+                    self.unsolved = (np.r_[self.unsolved[0], ci[~ok]],
+                                     np.r_[self.unsolved[1], R[members[mi[~ok]]]])
         diff = np.abs(u[:, R] - u_nom[:, R]).max(axis=2) > 1e-6
         changed[:, R] = solve[:, None] & diff
         return u, found, solve, changed, h
@@ -220,10 +248,21 @@ class BatchBarriers:
             if lo_ok[c]:
                 L[:, c] = np.maximum(L[:, c], -b[ci, lo[mi, c]])  # -x_c <= b
         gen = gen_all[mi]  # (K, nr)
-        nr = gen.shape[1]
         K, dim = ci.size, 3
         x0 = u_nom[ci, self._rob[e]]
         a_g, b_g = A[ci[:, None], gen], b[ci[:, None], gen]  # (K, nr, dim), (K, nr)
+        self.batch_solves += K
+        found = np.ones(K, bool)
+        x = np.minimum(np.maximum(x0, L), U)
+        todo = np.arange(K)
+        if gen.shape[1] > EXACT_ROWS:  # only the rows that can bind inside the box
+            todo, a_g, b_g = _binding_rows(a_g, b_g, U, L)
+            found[:] = False
+            found[todo] = True
+            if not todo.size:
+                return found, x
+            U, L, x0 = U[todo], L[todo], x0[todo]
+        nr = a_g.shape[1]
         # The first candidate of the exact solution, in numpy: x0 clipped to the tightened
         # box, taken when every general row holds (normalised, within the same tolerance)
         x_c = np.minimum(np.maximum(x0, L), U)
@@ -233,8 +272,7 @@ class BatchBarriers:
         a_n, b_n = a_g / nrm[..., None], b_g / nrm
         box_ok = (U >= L).all(axis=1)
         ok = (np.einsum("krc,kc->kr", a_n, x_c) <= b_n + tol[:, None]).all(axis=1) & box_ok
-        found = np.ones(K, bool)
-        x = x_c
+        fd = np.ones(todo.size, bool)
         rest = np.flatnonzero(~ok)
         for i in range(nr):  # then each general row alone, in the candidates' order
             if not rest.size:
@@ -242,12 +280,12 @@ class BatchBarriers:
             ok_i, x_i = _single_row(i, a_n[rest], b_n[rest], U[rest], L[rest], x0[rest],
                                     tol[rest])
             ok_i &= box_ok[rest]
-            x[rest[ok_i]] = x_i[ok_i]
+            x_c[rest[ok_i]] = x_i[ok_i]
             rest = rest[~ok_i]
         if rest.size:
-            found[rest], x[rest] = self._solve_exact(dim, nr, a_g[rest], b_g[rest], U[rest],
-                                                     L[rest], x0[rest])
-        self.batch_solves += K
+            fd[rest], x_c[rest] = self._solve_exact(dim, nr, a_g[rest], b_g[rest], U[rest],
+                                                    L[rest], x0[rest])
+        found[todo], x[todo] = fd, x_c
         return found, x
 
     def _solve_exact(self, dim: int, nr: int, a_g: F, b_g: F, U: F, L: F,
@@ -312,3 +350,22 @@ def _single_row(i: int, a: F, b: F, U: F, L: F, x0: F, tol: F) -> tuple[NDArray[
     others = np.delete(r, i, axis=1)
     ok &= (others <= tol[:, None]).all(axis=1)
     return ok, x
+
+
+def _binding_rows(a: F, b: F, U: F, L: F) -> tuple[NDArray[np.int64], F, F]:
+    """Per case, its rows that can bind inside the box ``[L, U]`` (a row with ``b_r >=
+    max_box a_r^T x`` holds on the whole box and cannot change the solution), first,
+    padded with empty rows ``0 x <= 1`` to the largest count; cases with more than
+    :data:`MAX_ROWS` are left out. Returns the cases kept and their rows."""
+    top = (np.einsum("krc,kc->kr", np.maximum(a, 0.0), U)
+           + np.einsum("krc,kc->kr", np.minimum(a, 0.0), L))  # max of a_r^T x over the box
+    bind = b < top
+    cnt = bind.sum(axis=1)
+    ok = np.flatnonzero(cnt <= MAX_ROWS)
+    width = int(cnt[ok].max()) if ok.size else 0
+    order = np.argsort(~bind[ok], axis=1, kind="stable")[:, :width]  # binding rows first
+    a_c = np.take_along_axis(a[ok], order[..., None], axis=1)
+    b_c = np.take_along_axis(b[ok], order, axis=1)
+    pad = np.arange(width)[None, :] >= cnt[ok][:, None]
+    a_c[pad], b_c[pad] = 0.0, 1.0
+    return ok, a_c, b_c
