@@ -69,6 +69,7 @@ class NeighbourPeriod:
         p, v = team.p[None].copy(), team.v[None].copy()
         keep = self.test.keep(p, v)
         self.rows_kept = int(keep.sum())
+        bar.select(keep)
         refs = np.einsum("kwc,ncd->kwnd", self._W, cp)  # (1): (n_sub, 3, N, 3)
         pos, ends = w._pos, w._ends
         pos[0] = p[0, :, :2]
@@ -80,7 +81,7 @@ class NeighbourPeriod:
             r = refs[k]
             u = uav_tracking_law(p[0], v[0], r[0], r[1], r[2], team.K1, team.K2)[None]  # (27)
             u_nom = u
-            u, _, solve, changed, h = bar.filter(p, v, u, keep)  # (22)-(24)
+            u, _, solve, changed, h = bar.filter(p, v, u)  # (22)-(24)
             if solve[0]:
                 st.solves += 1
             failed = bar.unsolved[1]
@@ -118,13 +119,15 @@ class NeighbourPeriod:
     def _fallback(self, u: F, u_nom: F, p: F, v: F, failed: NDArray[np.int64]) -> int:
         """Parts with no certified exact candidate: OSQP on the robot's rows, else least
         violation, else brake. Writes ``u`` (N, 3); returns the robot-steps failed."""
+        from .vector.barriers import BIG
+
         A, b = self.barriers.last_rows
         sf, team = self.world.safety, self.world.team
         sf.stats.osqp_solves += len(failed)
         fails = 0
         brake = None
         for j in failed:
-            rows = np.flatnonzero((self._row_robot == j) & (b[0] < 1e299))
+            rows = np.flatnonzero((self._row_robot == j) & (b[0, :-1] < BIG))
             a_j, b_j = A[0, rows], b[0, rows]
             box = sf.table.box[sf.table.variables(int(j))]
             x = _osqp_part(a_j, b_j, box, u_nom[j])

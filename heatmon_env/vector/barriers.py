@@ -61,30 +61,41 @@ class BatchBarriers:
         row_robot = np.array([j for _, j, _ in table.rows], int)
         pos = {j: e for e, j in enumerate(self.robots)}
         self._row_e = np.array([pos[j] for j in row_robot], int)  # enabled position per row
-        with_rows = [e for e, j in enumerate(self.robots) if np.any(row_robot == j)]
+        first = {}  # each robot's first row (rows are ordered robot by robot)
+        for i, j in enumerate(row_robot.tolist()):
+            first.setdefault(j, i)
+        with_rows = [e for e, j in enumerate(self.robots) if j in first]
         self._with_rows = np.array(with_rows, int)
-        self._starts = np.array([np.flatnonzero(row_robot == self.robots[e])[0]
-                                 for e in with_rows], int)
+        self._starts = np.array([first[self.robots[e]] for e in with_rows], int)
         self._box = np.array([table.box[table.variables(j)] for j in self.robots])  # (E, 3)
         # robots whose parts have the same shape (general rows, which components a boundary
         # row bounds) are solved together
+        # (one pass over the rows: the table's per-robot queries scan all rows each)
+        E = len(self.robots)
+        gen_of: list[list[int]] = [[] for _ in range(E)]
+        bnd = {True: [[None] * 3 for _ in range(E)], False: [[None] * 3 for _ in range(E)]}
+        for i, (kd, j, k) in enumerate(table.rows):
+            if kd in ("lo", "hi"):  # a UAV's boundary row bounds one component
+                bnd[kd == "hi"][pos[int(j)]][k] = i
+            else:
+                gen_of[pos[int(j)]].append(i)
         sig: dict[tuple, list[int]] = {}
-        for e in range(len(self.robots)):
-            hi, lo = table.boundary_rows(e, upper=True), table.boundary_rows(e, upper=False)
-            key = (len(table.general_rows(e)), tuple(r is not None for r in hi),
-                   tuple(r is not None for r in lo))
+        for e in range(E):
+            key = (len(gen_of[e]), tuple(r is not None for r in bnd[True][e]),
+                   tuple(r is not None for r in bnd[False][e]))
             sig.setdefault(key, []).append(e)
         self._parts = []
         for (nr, hi_ok, lo_ok), members in sig.items():
-            gen = np.array([table.general_rows(e) for e in members], int).reshape(len(members), nr)
-            hi = np.array([[r if r is not None else 0 for r in table.boundary_rows(e, True)]
-                           for e in members], int)
-            lo = np.array([[r if r is not None else 0 for r in table.boundary_rows(e, False)]
-                           for e in members], int)
+            gen = np.array([gen_of[e] for e in members], int).reshape(len(members), nr)
+            hi = np.array([[r if r is not None else 0 for r in bnd[True][e]] for e in members],
+                          int)
+            lo = np.array([[r if r is not None else 0 for r in bnd[False][e]] for e in members],
+                          int)
             self._parts.append((np.array(members, int), gen, hi, np.array(hi_ok), lo,
                                 np.array(lo_ok)))
         self._maps: dict[tuple[int, int], BufferedFunction] = {}
         self._groups()
+        self.select(None)
         #: robot-steps solved in batch since construction
         self.batch_solves = 0
 
@@ -95,7 +106,7 @@ class BatchBarriers:
         rows are constants, written once into :attr:`_A0`."""
         t = self.table
         rows = [(i, kd, int(j), int(k)) for i, (kd, j, k) in enumerate(t.rows)]
-        self._A0 = np.zeros((self.n_cbf, 3))
+        self._A0 = np.zeros((self.n_cbf + 1, 3))  # and an empty last row
         self._col: dict[tuple[bool, bool], tuple] = {}
         self._walls: dict[tuple[bool, bool, bool], tuple] = {}
         self._nfz = [(i, j, k) for i, kd, j, k in rows if kd == "nfz"]
@@ -119,33 +130,55 @@ class BatchBarriers:
                         self._A0[i, k] = 1.0 if upper else -1.0  # (24): one component
                         self._walls[(upper, braking, cubic)] = (i, j, k, bound)
 
-    def rows(self, p: F, v: F, keep: NDArray[np.bool_] | None = None) -> tuple[F, F, F]:
-        """Every row at the states ``p``, ``v`` (B, N, 3); with ``keep`` (B, n_cbf), the
-        collision rows no copy keeps are not evaluated (``0 x <= BIG``, ``h = inf``).
+    def select(self, keep: NDArray[np.bool_] | None) -> None:
+        """Evaluate only the rows ``keep`` (B, n_cbf) of some copy from now on (None: all).
+
+        The collision rows no copy keeps become ``0 x <= BIG`` with ``h = inf``, and each
+        part's general rows are those kept, padded with an empty row (index ``n_cbf``).
+        """
+        nc = self.n_cbf
+        self._b0 = np.zeros(nc + 1)
+        self._h0 = np.zeros(nc + 1)
+        self._b0[nc], self._h0[nc] = BIG, np.inf  # the empty row
+        if keep is None:
+            self._col_sel, self._parts_sel = self._col, self._parts
+            return
+        any_keep = np.r_[keep.reshape(-1, nc).any(axis=0), False]
+        self._col_sel = {}
+        for key, (i, j, k, al, share) in self._col.items():
+            sel = any_keep[i]
+            self._b0[i[~sel]], self._h0[i[~sel]] = BIG, np.inf
+            if sel.any():
+                self._col_sel[key] = (i[sel], j[sel], k[sel], al[sel], share[sel])
+        self._parts_sel = []
+        for members, gen, *rest in self._parts:
+            kept = any_keep[gen]  # (members, nr)
+            width = int(kept.sum(axis=1).max()) if gen.size else 0
+            order = np.argsort(~kept, axis=1, kind="stable")[:, :width]
+            g = np.take_along_axis(gen, order, axis=1)
+            g[~np.take_along_axis(kept, order, axis=1)] = nc  # the empty row
+            self._parts_sel.append((members, g, *rest))
+
+    def rows(self, p: F, v: F) -> tuple[F, F, F]:
+        """Every row at the states ``p``, ``v`` (B, N, 3) (those of :meth:`select`; the
+        others ``0 x <= BIG``, ``h = inf``), and an empty last row.
 
         Returns
         -------
-        A : ndarray, shape (B, n_cbf, 3)
+        A : ndarray, shape (B, n_cbf + 1, 3)
             Each row's coefficients of its own robot's acceleration.
-        b, h : ndarray, shape (B, n_cbf)
+        b, h : ndarray, shape (B, n_cbf + 1)
             Right-hand sides and barrier values.
         """
         t = self.table
         B = p.shape[0]
         P = np.moveaxis(p, -1, 0)  # (3, B, N): component first, as the row equations take
         V = np.moveaxis(v, -1, 0)
-        A = np.broadcast_to(self._A0, (B, self.n_cbf, 3)).copy()
-        b = np.zeros((B, self.n_cbf))
-        h = np.zeros((B, self.n_cbf))
+        A = np.broadcast_to(self._A0, (B, self.n_cbf + 1, 3)).copy()
+        b = np.broadcast_to(self._b0, (B, self.n_cbf + 1)).copy()
+        h = np.broadcast_to(self._h0, (B, self.n_cbf + 1)).copy()
         D, dt = t.d_safe, t.dt
-        for (rel, cubic), (i, j, k, al, share) in self._col.items():
-            if keep is not None:
-                sel = keep[:, i].any(axis=0)
-                if not sel.all():
-                    b[:, i[~sel]], h[:, i[~sel]] = BIG, np.inf
-                    i, j, k, al, share = i[sel], j[sel], k[sel], al[sel], share[sel]
-                if not i.size:
-                    continue
+        for (rel, cubic), (i, j, k, al, share) in self._col_sel.items():
             if rel:
                 a_, b_, h_ = braking_row(P[:, :, j] - P[:, :, k], V[:, :, j] - V[:, :, k], al,
                                          share, D, t.gamma_b[j], cubic, dt)
@@ -176,7 +209,7 @@ class BatchBarriers:
         return A, b, h
 
     # ------------------------------------------------------------------ the QP
-    def filter(self, p: F, v: F, u_nom: F, keep: NDArray[np.bool_] | None = None,
+    def filter(self, p: F, v: F, u_nom: F,
                ) -> tuple[F, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int64], F]:
         """Safe inputs of every copy, as the fused period computes them.
 
@@ -184,8 +217,6 @@ class BatchBarriers:
         ----------
         p, v, u_nom : ndarray, shape (B, N, 3)
             States and the trackers' nominal accelerations.
-        keep : ndarray of bool, shape (B, n_cbf), optional
-            The rows to evaluate (:meth:`rows`); all when None.
 
         Returns
         -------
@@ -203,8 +234,9 @@ class BatchBarriers:
         The parts with no certified candidate are left in :attr:`unsolved` (copies and
         robots, with the rows at this state in :attr:`last_rows`).
         """
-        A, b, h = self.rows(p, v, keep)
+        A, b, h = self.rows(p, v)
         self.last_rows = (A, b)
+        h = h[:, :self.n_cbf]
         self.unsolved: tuple[NDArray[np.int64], NDArray[np.int64]] = (np.zeros(0, int),) * 2
         B = p.shape[0]
         R = self._rob
@@ -214,14 +246,15 @@ class BatchBarriers:
         viol = np.full((B, R.size), -1.0)  # per enabled robot, its largest row violation
         if self.n_cbf:
             xr = xb[:, self._row_e]
-            r = A[..., 0] * xr[..., 0] + A[..., 1] * xr[..., 1] + A[..., 2] * xr[..., 2] - b
+            r = (A[:, :-1, 0] * xr[..., 0] + A[:, :-1, 1] * xr[..., 1]
+                 + A[:, :-1, 2] * xr[..., 2] - b[:, :-1])
             viol[:, self._with_rows] = np.maximum.reduceat(r, self._starts, axis=1)
         solve = viol.max(axis=1) > 1e-9
         found = np.ones(B, bool)
         changed = np.zeros(u.shape[:2], int)
         if not solve.any():
             return u, found, solve, changed, h
-        for part in self._parts:
+        for part in self._parts_sel:
             members = part[0]
             ci, mi = np.nonzero((viol[:, members] > 0.0) & solve[:, None])
             if ci.size:
