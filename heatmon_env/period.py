@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from . import bezier
 from .heat import rk4_heats_casadi
-from .robots import Team, _unpack, double_integrator, saturate, uav_tracking_law
+from .robots import Team, double_integrator, saturate, uav_tracking_law
 from .safety import SafetyFilter
 from .safety.monitor import Monitor
 
@@ -23,27 +23,29 @@ __all__ = ["build_heat_integrator", "build_uav_period", "build_uav_step", "refer
 F = NDArray[np.float64]
 
 
-def _heat_period(xi0: ca.SX, pos_at, poi: ca.SX, g: ca.SX, hw: ca.SX, m: int, n: int,
-                 n_sub: int, dt: float) -> tuple[ca.SX, ca.SX]:
-    """RK4 of the heats over one period; ``pos_at(t)`` is the (2, n) planar positions at
-    stage instant t (start, middle, end of each physics step: t = 0 .. 2 n_sub)."""
+def _heat_step(m: int, n: int, dt: float) -> ca.Function:
+    """One RK4 step of the heats and its trapezoid of ``xi^T H xi``:
+    ``(x = [xi (m), cost], u = [start, mid (2, 2 n)], w = [mid, end (2, 2 n)], poi (2, m),
+    gains (6, m), h (m)) -> x_next``."""
+    x = ca.SX.sym("x", m + 1)
+    a = ca.SX.sym("a", 2, 2 * n)
+    e = ca.SX.sym("e", 2, 2 * n)
+    poi, g, hw = ca.SX.sym("poi", 2, m), ca.SX.sym("g", 6, m), ca.SX.sym("h", m)
+    xi0 = x[:m]
+    stages = [a[:, :n], a[:, n:], e[:, n:]]  # start, middle, end of the step
 
     def l2_at(t: int) -> ca.SX:
-        pt = pos_at(t)
+        pt = stages[t]
         cols = []
         for j in range(n):
             d = poi - ca.repmat(pt[:, j], 1, m)
             cols.append(ca.sum1(d * d).T)
         return ca.horzcat(*cols)
 
-    xis = rk4_heats_casadi(xi0, l2_at, n_sub, dt, [g[i, :].T for i in range(6)])
-    cost = 0
-    c_prev = ca.sum1(hw * xi0**2)
-    for xi in xis:
-        c = ca.sum1(hw * xi**2)
-        cost = cost + 0.5 * dt * (c_prev + c)  # trapezoid of xi^T H xi
-        c_prev = c
-    return xi, cost
+    xi = rk4_heats_casadi(xi0, l2_at, 1, dt, [g[i, :].T for i in range(6)])[0]
+    c_prev, c = ca.sum1(hw * xi0**2), ca.sum1(hw * xi**2)
+    cost = x[m] + 0.5 * dt * (c_prev + c)  # trapezoid of xi^T H xi
+    return ca.Function("heat_physics_step", [x, a, e, poi, g, hw], [ca.vertcat(xi, cost)])
 
 
 @functools.lru_cache(maxsize=64)
@@ -51,7 +53,8 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
     """A CasADi function integrating the heats over one control period with RK4 at ``dt``.
 
     Built once per ``(m, n, n_sub, dt)`` (CasADi functions are immutable; each world
-    evaluates it on its own buffers).
+    evaluates it on its own buffers). The physics steps are a loop
+    (``casadi.Function.mapaccum`` of one RK4 step): its size does not grow with ``n_sub``.
 
     Parameters
     ----------
@@ -73,10 +76,18 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
         ``xi^T H xi`` over the period. Same equations as :func:`heatmon_env.heat.heat_rate`.
     """
     # one packed input and output: a CasADi call's overhead grows with its argument count
-    z = ca.SX.sym("z", m + 2 * n * (2 * n_sub + 1) + 2 * m + 6 * m + m)
-    xi0, pos, poi, g, hw = _unpack(z, [(m, 1), (2, n * (2 * n_sub + 1)), (2, m), (6, m), (m, 1)])
-    xi, cost = _heat_period(xi0, lambda t: pos[:, t * n:(t + 1) * n], poi, g, hw, m, n, n_sub, dt)
-    return ca.Function("heat_period_packed", [z], [ca.vertcat(xi, cost)])
+    z = ca.MX.sym("z", m + 2 * n * (2 * n_sub + 1) + 2 * m + 6 * m + m)
+    o = m + 2 * n * (2 * n_sub + 1)
+    pos = ca.reshape(z[m:o], 2, n * (2 * n_sub + 1))
+    poi = ca.reshape(z[o:o + 2 * m], 2, m)
+    g = ca.reshape(z[o + 2 * m:o + 8 * m], 6, m)
+    hw = z[o + 8 * m:]
+    # step k reads the columns of instants 2k, 2k + 1 (start, middle) and 2k + 1, 2k + 2
+    # (middle, end): two contiguous blocks of pos, split by the loop
+    loop = _heat_step(m, n, dt).mapaccum("heat_physics_steps", n_sub)
+    xs = loop(ca.vertcat(z[:m], 0), pos[:, :2 * n * n_sub], pos[:, n:],
+              ca.repmat(poi, 1, n_sub), ca.repmat(g, 1, n_sub), ca.repmat(hw, 1, n_sub))
+    return ca.Function("heat_period_packed", [z], [xs[:, -1]])
 
 
 def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
@@ -130,11 +141,13 @@ def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
                      heat: ca.Function | None = None,
                      monitor: Monitor | None = None,
                      step: ca.Function | None = None) -> ca.Function:
-    """One whole control period of a team of UAVs, fused into one function.
+    """One whole control period of a team of UAVs as one function.
 
-    :func:`build_uav_step` ``n_sub`` times at the instants ``k dt`` of the reference
-    curves, then the heats with :func:`build_heat_integrator`: the same operations as
-    :meth:`World.step` performs step by step.
+    :func:`build_uav_step` at the instants ``k dt`` of the reference curves, k = 0 ..
+    ``n_sub - 1``, as a loop (``casadi.Function.mapaccum`` of one physics step with its
+    true distances and the safety layer's counters: the graph, its build and its C do not
+    grow with ``n_sub``), then the heats with :func:`build_heat_integrator`: the same
+    operations as :meth:`World.step` performs step by step.
 
     Returns
     -------
@@ -147,49 +160,81 @@ def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
         [xi0 (m), p (3 n), v (3 n), control_points (12 n), poi (2, m), gains (6, m),
         h (m)]``; ``p``, ``v`` and ``control_points`` in the row-major order of arrays
         (n, 3) and (n, 4, 3). Given ``step`` (the signature of :func:`build_uav_step`),
-        the period calls it in place of :func:`build_uav_step` and stays an MX function
-        (conditional calls inside it stay conditional); otherwise it is expanded to SX.
+        the period calls it in place of :func:`build_uav_step` (an MX step: conditional
+        calls inside it stay conditional).
     """
     n = team.n
     use_safety = safety is not None and safety.n_var > 0
-    expand = step is None
     if step is None:
         step = build_uav_step(team, dt, safety if use_safety else None)
     if heat is None:
         heat = build_heat_integrator(m, n, n_sub, dt)
+    body, n_acc = _physics_step_body(step, n, monitor, safety if use_safety else None)
     z = ca.MX.sym("z", m + 18 * n + 9 * m)
     xi0 = z[:m]
     P = ca.reshape(z[m:m + 3 * n], 3, n)
     V = ca.reshape(z[m + 3 * n:m + 6 * n], 3, n)
-    CP = ca.reshape(z[m + 6 * n:m + 18 * n], 12, n)
+    CP = z[m + 6 * n:m + 18 * n]
     tail = z[m + 18 * n:]
     W = np.hstack(reference_weights(n_sub, dt, horizon))  # (n_sub, 12)
-    planar = [P[:2, :]]
-    found, solves, changed, h_min = 1, 0, 0, None
-    kinds = monitor.kinds if monitor is not None else ()
-    d_min = {kd: None for kd in kinds}
-    n_viol = {kd: 0 for kd in kinds}
-    for k in range(n_sub):
-        r = step(P, V, CP, ca.DM(W[k]))
-        P, V = r[0], r[1]
-        planar += [r[2], P[:2, :]]
-        for kd, d in (monitor.symbolic(P).items() if monitor is not None else ()):
-            d_min[kd] = d if d_min[kd] is None else ca.fmin(d_min[kd], d)
-            n_viol[kd] = n_viol[kd] + ca.sum1(monitor.violated(kd, d))
-        if use_safety:
-            found = found * r[3]
-            solves = solves + r[4]
-            changed = changed + r[5]
-            h_min = r[6] if h_min is None else ca.fmin(h_min, r[6])
-    xi_cost = heat(ca.vertcat(xi0, ca.vec(ca.horzcat(*planar)), tail))
-    out = [xi_cost, ca.vec(P), ca.vec(V)]
-    for kd in kinds:
-        out += [ca.mmin(d_min[kd]), n_viol[kd]]
-    if use_safety:
-        out += [found, solves, changed, h_min]
-    # expanded to one SX function: cheap to build, faster to evaluate than the MX graph
-    f = ca.Function("uav_period", [z], [ca.vertcat(*out)])
-    return f.expand() if expand else f
+    # the accumulators start where one step's value leaves them unchanged: fmin with +inf,
+    # sums from 0, the product from 1 (so the loop's result is the unrolled one's)
+    acc0 = ca.DM(np.concatenate([a for _, a in n_acc]))
+    x0 = ca.vertcat(ca.vec(P), ca.vec(V), CP, acc0)
+    loop = body.mapaccum("uav_physics_steps", n_sub)
+    xs, planar = loop(x0, ca.DM(W.T))
+    x_end = xs[:, -1]
+    P_end, V_end = x_end[:3 * n], x_end[3 * n:6 * n]
+    acc = x_end[18 * n:]
+    xi_cost = heat(ca.vertcat(xi0, ca.vec(ca.horzcat(P[:2, :], planar)), tail))
+    out = [xi_cost, P_end, V_end]
+    o = 0
+    for name, a in n_acc:
+        v = acc[o:o + a.size]
+        o += a.size
+        out.append(ca.mmin(v) if name == "d_min" else v)
+    return ca.Function("uav_period", [z], [ca.vertcat(*out)])
+
+
+def _physics_step_body(step: ca.Function, n: int, monitor: Monitor | None,
+                       safety: SafetyFilter | None) -> tuple[ca.Function, list]:
+    """One physics step for :func:`build_uav_period`'s loop: ``(x, w) -> (x_next,
+    planar)`` with ``x = [p (3 n), v (3 n), control points (12 n), accumulators]`` and
+    ``planar`` the (2, 2 n) planar positions at the middle and end of the step; the
+    accumulators (names and start values) in the period's output order."""
+    sym = ca.MX if step.is_a("MXFunction") else ca.SX
+    acc: list[tuple[str, np.ndarray]] = []
+    for kd in (monitor.kinds if monitor is not None else ()):
+        acc += [("d_min", np.full(monitor.sizes[kd], np.inf)), ("sum", np.zeros(1))]
+    if safety is not None:
+        n_e = len(safety.robots)
+        acc += [("prod", np.ones(1)), ("sum", np.zeros(1)), ("sum", np.zeros(n_e)),
+                ("fmin", np.full(safety.n_cbf, np.inf))]
+    n_a = int(sum(a.size for _, a in acc))
+    x = sym.sym("x", 18 * n + n_a)
+    w = sym.sym("w", 12)
+    P, V = ca.reshape(x[:3 * n], 3, n), ca.reshape(x[3 * n:6 * n], 3, n)
+    CP = ca.reshape(x[6 * n:18 * n], 12, n)
+    r = step(P, V, CP, w)
+    P1, V1 = r[0], r[1]
+    new = []
+    if monitor is not None:
+        for kd, d in monitor.symbolic(P1).items():
+            new += [d, ca.sum1(monitor.violated(kd, d))]
+    if safety is not None:
+        new += [r[3], r[4], r[5], r[6]]
+    parts, o = [], 18 * n
+    for (name, a), v in zip(acc, new):
+        prev = x[o:o + a.size]
+        o += a.size
+        if name in ("d_min", "fmin"):
+            parts.append(ca.fmin(prev, v))
+        elif name == "sum":
+            parts.append(prev + v)
+        else:
+            parts.append(prev * v)
+    x1 = ca.vertcat(ca.vec(P1), ca.vec(V1), x[6 * n:18 * n], *parts)
+    return ca.Function("uav_physics_step_acc", [x, w], [x1, ca.horzcat(r[2], P1[:2, :])]), acc
 
 
 def reference_weights(n_sub: int, dt: float, horizon: float) -> tuple[F, F, F]:

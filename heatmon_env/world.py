@@ -209,7 +209,7 @@ class World:
         if self.battery is not None:  # an absent robot issues nothing
             self.battery.hold_absent(cp, new_period=True)
         self.control_points = cp
-        if self._neighbour:
+        if self._fused and self._neighbour:
             if self._sparse is None:
                 self._sparse = NeighbourPeriod(self)
             res = self._sparse.step(cp)

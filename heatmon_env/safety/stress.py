@@ -220,7 +220,8 @@ class StressResult:
 
 
 def run_scenario(seed: int, steps: int = 60, pattern: str | None = None, fused: bool = False,
-                 coupled: bool = True, **scenario_options: Any) -> StressResult:
+                 coupled: bool = True, sparse_after: int | None = None,
+                 **scenario_options: Any) -> StressResult:
     """Draw scenario ``seed`` (:func:`random_scenario`), run its references, measure.
 
     Parameters
@@ -237,6 +238,9 @@ def run_scenario(seed: int, steps: int = 60, pattern: str | None = None, fused: 
     coupled : bool
         The coupled fallback (``SafetyFilter.coupled_fallback``); off, a robot whose
         own part is infeasible brakes at once.
+    sparse_after : int, optional
+        The world's ``sparse_after`` (with ``fused``: 0 runs every UAV team on the
+        neighbour period, :mod:`heatmon_env.period_sparse`); its default when None.
     **scenario_options
         Passed to :func:`random_scenario`.
     """
@@ -246,7 +250,7 @@ def run_scenario(seed: int, steps: int = 60, pattern: str | None = None, fused: 
     rng = np.random.default_rng(seed)
     sc = load_scenario(random_scenario(rng, steps=steps, **scenario_options))
     pattern = pattern or PATTERNS[seed % len(PATTERNS)]
-    world = World(sc)
+    world = World(sc) if sparse_after is None else World(sc, sparse_after=sparse_after)
     world.reset(rng)
     world._fused = world._fused and fused
     world.safety.coupled_fallback = coupled
