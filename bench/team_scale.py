@@ -9,7 +9,14 @@ actions drawn at random within the robots' limits. For each N, in one process: t
 time (``time.process_time`` plus the compiler's, ``RUSAGE_CHILDREN``) and the peak
 resident memory growth of building the env, ``reset`` and ``--periods`` periods, then
 the CPU per period and the real-time factor (``control_dt`` over CPU per period; >= 1 is
-real time). Writes ``--out`` (default ``runs/bench/team_scale.json``).
+real time). Writes ``--out`` (default ``runs/bench/team_scale.json``). Run one N per
+process for its peak memory (the growth is measured from the process's earlier peak).
+
+Measured (one N per process, CPU time on a shared machine under load; ``docs/architecture.md``,
+"Scale"): N = 3 (fused period), 0.28 s for build, reset and 20 periods, 1.9 ms per period;
+N = 10, 20, 50 (the neighbour period), 0.26 / 0.34 / 1.0 s and 9.3 / 11 / 23-34 ms per period
+(x 5.4 / 4.5 / 1.5-2.2 real time), peak memory growth 6 / 8 / 63 MB. Before the neighbour period
+and the looped physics steps: N = 10, 26.7 s and 34 ms per period; N = 20 did not finish.
 """
 
 from __future__ import annotations

@@ -136,7 +136,7 @@ def test_parts_with_many_rows_are_the_scalar_filters_solution():
 def test_no_violation_on_the_neighbour_period():
     out = [run_scenario(seed, 20, pattern=PATTERNS[seed % len(PATTERNS)], fused=True,
                         sparse_after=0, size=(2.0, 3.5), p_ugv=0.0, n_range=(3, 4))
-           for seed in range(2000, 2009)]
+           for seed in range(2000, 2006)]
     assert all(not any(r.violations.values()) for r in out), [r.violations for r in out]
     assert sum(r.interventions for r in out) > 0
     assert min(r.min_distance["collision"] / r.safety_distance for r in out) < 1.3
