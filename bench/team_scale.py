@@ -16,7 +16,8 @@ Measured (one N per process, CPU time on a shared machine under load; ``docs/arc
 "Scale"): N = 3 (fused period), 0.28 s for build, reset and 20 periods, 1.9 ms per period;
 N = 10, 20, 50 (the neighbour period), 0.26 / 0.34 / 1.0 s and 9.3 / 11 / 23-34 ms per period
 (x 5.4 / 4.5 / 1.5-2.2 real time), peak memory growth 6 / 8 / 63 MB. Before the neighbour period
-and the looped physics steps: N = 10, 26.2 s and 48 ms per period; N = 20 did not finish.
+and the looped physics steps: N = 10, 26.2 s and 48 ms per period; N = 20 had not finished
+building after 345 s of CPU (4.7 GB resident).
 """
 
 from __future__ import annotations
