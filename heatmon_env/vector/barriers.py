@@ -14,6 +14,13 @@ decides it in the fused period:
   strictly is that solution already (the unconstrained candidate) and is not solved;
 * a copy in which some part has no certified candidate is reported as not ``found``: the
   caller redoes that copy's period with the scalar world (OSQP, coupled pairs, brake).
+
+With ``keep`` (:class:`heatmon_env.safety.neighbours.NeighbourTest`), the collision rows
+of pairs proven out of range for the period are not evaluated (``h`` is ``+inf`` there,
+the row ``0 x <= BIG``). A part with more than :data:`EXACT_ROWS` general rows is solved
+on the rows that can bind inside its box only (a row that holds on the whole box cannot
+change the solution), padded with empty rows to one size per call; more than
+:data:`MAX_ROWS` such rows: no candidate is certified (the caller decides).
 """
 
 from __future__ import annotations
@@ -29,6 +36,9 @@ from ..safety.rows import (BarrierRows, boundary_row, braking_row, braking_wall_
 __all__ = ["BatchBarriers"]
 
 F = NDArray[np.float64]
+EXACT_ROWS = 3  #: general rows up to which a part is solved on all its rows
+MAX_ROWS = 8  #: rows that can bind up to which a part is solved exactly
+BIG = 1e300  #: right-hand side of a row that is not evaluated
 
 
 class BatchBarriers:
@@ -51,30 +61,41 @@ class BatchBarriers:
         row_robot = np.array([j for _, j, _ in table.rows], int)
         pos = {j: e for e, j in enumerate(self.robots)}
         self._row_e = np.array([pos[j] for j in row_robot], int)  # enabled position per row
-        with_rows = [e for e, j in enumerate(self.robots) if np.any(row_robot == j)]
+        first = {}  # each robot's first row (rows are ordered robot by robot)
+        for i, j in enumerate(row_robot.tolist()):
+            first.setdefault(j, i)
+        with_rows = [e for e, j in enumerate(self.robots) if j in first]
         self._with_rows = np.array(with_rows, int)
-        self._starts = np.array([np.flatnonzero(row_robot == self.robots[e])[0]
-                                 for e in with_rows], int)
+        self._starts = np.array([first[self.robots[e]] for e in with_rows], int)
         self._box = np.array([table.box[table.variables(j)] for j in self.robots])  # (E, 3)
         # robots whose parts have the same shape (general rows, which components a boundary
         # row bounds) are solved together
+        # (one pass over the rows: the table's per-robot queries scan all rows each)
+        E = len(self.robots)
+        gen_of: list[list[int]] = [[] for _ in range(E)]
+        bnd = {True: [[None] * 3 for _ in range(E)], False: [[None] * 3 for _ in range(E)]}
+        for i, (kd, j, k) in enumerate(table.rows):
+            if kd in ("lo", "hi"):  # a UAV's boundary row bounds one component
+                bnd[kd == "hi"][pos[int(j)]][k] = i
+            else:
+                gen_of[pos[int(j)]].append(i)
         sig: dict[tuple, list[int]] = {}
-        for e in range(len(self.robots)):
-            hi, lo = table.boundary_rows(e, upper=True), table.boundary_rows(e, upper=False)
-            key = (len(table.general_rows(e)), tuple(r is not None for r in hi),
-                   tuple(r is not None for r in lo))
+        for e in range(E):
+            key = (len(gen_of[e]), tuple(r is not None for r in bnd[True][e]),
+                   tuple(r is not None for r in bnd[False][e]))
             sig.setdefault(key, []).append(e)
         self._parts = []
         for (nr, hi_ok, lo_ok), members in sig.items():
-            gen = np.array([table.general_rows(e) for e in members], int).reshape(len(members), nr)
-            hi = np.array([[r if r is not None else 0 for r in table.boundary_rows(e, True)]
-                           for e in members], int)
-            lo = np.array([[r if r is not None else 0 for r in table.boundary_rows(e, False)]
-                           for e in members], int)
+            gen = np.array([gen_of[e] for e in members], int).reshape(len(members), nr)
+            hi = np.array([[r if r is not None else 0 for r in bnd[True][e]] for e in members],
+                          int)
+            lo = np.array([[r if r is not None else 0 for r in bnd[False][e]] for e in members],
+                          int)
             self._parts.append((np.array(members, int), gen, hi, np.array(hi_ok), lo,
                                 np.array(lo_ok)))
         self._maps: dict[tuple[int, int], BufferedFunction] = {}
         self._groups()
+        self.select(None)
         #: robot-steps solved in batch since construction
         self.batch_solves = 0
 
@@ -85,7 +106,7 @@ class BatchBarriers:
         rows are constants, written once into :attr:`_A0`."""
         t = self.table
         rows = [(i, kd, int(j), int(k)) for i, (kd, j, k) in enumerate(t.rows)]
-        self._A0 = np.zeros((self.n_cbf, 3))
+        self._A0 = np.zeros((self.n_cbf + 1, 3))  # and an empty last row
         self._col: dict[tuple[bool, bool], tuple] = {}
         self._walls: dict[tuple[bool, bool, bool], tuple] = {}
         self._nfz = [(i, j, k) for i, kd, j, k in rows if kd == "nfz"]
@@ -109,25 +130,55 @@ class BatchBarriers:
                         self._A0[i, k] = 1.0 if upper else -1.0  # (24): one component
                         self._walls[(upper, braking, cubic)] = (i, j, k, bound)
 
+    def select(self, keep: NDArray[np.bool_] | None) -> None:
+        """Evaluate only the rows ``keep`` (B, n_cbf) of some copy from now on (None: all).
+
+        The collision rows no copy keeps become ``0 x <= BIG`` with ``h = inf``, and each
+        part's general rows are those kept, padded with an empty row (index ``n_cbf``).
+        """
+        nc = self.n_cbf
+        self._b0 = np.zeros(nc + 1)
+        self._h0 = np.zeros(nc + 1)
+        self._b0[nc], self._h0[nc] = BIG, np.inf  # the empty row
+        if keep is None:
+            self._col_sel, self._parts_sel = self._col, self._parts
+            return
+        any_keep = np.r_[keep.reshape(-1, nc).any(axis=0), False]
+        self._col_sel = {}
+        for key, (i, j, k, al, share) in self._col.items():
+            sel = any_keep[i]
+            self._b0[i[~sel]], self._h0[i[~sel]] = BIG, np.inf
+            if sel.any():
+                self._col_sel[key] = (i[sel], j[sel], k[sel], al[sel], share[sel])
+        self._parts_sel = []
+        for members, gen, *rest in self._parts:
+            kept = any_keep[gen]  # (members, nr)
+            width = int(kept.sum(axis=1).max()) if gen.size else 0
+            order = np.argsort(~kept, axis=1, kind="stable")[:, :width]
+            g = np.take_along_axis(gen, order, axis=1)
+            g[~np.take_along_axis(kept, order, axis=1)] = nc  # the empty row
+            self._parts_sel.append((members, g, *rest))
+
     def rows(self, p: F, v: F) -> tuple[F, F, F]:
-        """Every row at the states ``p``, ``v`` (B, N, 3).
+        """Every row at the states ``p``, ``v`` (B, N, 3) (those of :meth:`select`; the
+        others ``0 x <= BIG``, ``h = inf``), and an empty last row.
 
         Returns
         -------
-        A : ndarray, shape (B, n_cbf, 3)
+        A : ndarray, shape (B, n_cbf + 1, 3)
             Each row's coefficients of its own robot's acceleration.
-        b, h : ndarray, shape (B, n_cbf)
+        b, h : ndarray, shape (B, n_cbf + 1)
             Right-hand sides and barrier values.
         """
         t = self.table
         B = p.shape[0]
         P = np.moveaxis(p, -1, 0)  # (3, B, N): component first, as the row equations take
         V = np.moveaxis(v, -1, 0)
-        A = np.broadcast_to(self._A0, (B, self.n_cbf, 3)).copy()
-        b = np.zeros((B, self.n_cbf))
-        h = np.zeros((B, self.n_cbf))
+        A = np.broadcast_to(self._A0, (B, self.n_cbf + 1, 3)).copy()
+        b = np.broadcast_to(self._b0, (B, self.n_cbf + 1)).copy()
+        h = np.broadcast_to(self._h0, (B, self.n_cbf + 1)).copy()
         D, dt = t.d_safe, t.dt
-        for (rel, cubic), (i, j, k, al, share) in self._col.items():
+        for (rel, cubic), (i, j, k, al, share) in self._col_sel.items():
             if rel:
                 a_, b_, h_ = braking_row(P[:, :, j] - P[:, :, k], V[:, :, j] - V[:, :, k], al,
                                          share, D, t.gamma_b[j], cubic, dt)
@@ -158,8 +209,8 @@ class BatchBarriers:
         return A, b, h
 
     # ------------------------------------------------------------------ the QP
-    def filter(self, p: F, v: F, u_nom: F) -> tuple[F, NDArray[np.bool_], NDArray[np.bool_],
-                                                     NDArray[np.int64], F]:
+    def filter(self, p: F, v: F, u_nom: F,
+               ) -> tuple[F, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int64], F]:
         """Safe inputs of every copy, as the fused period computes them.
 
         Parameters
@@ -179,8 +230,14 @@ class BatchBarriers:
             1 where a solved QP changed the robot's input by more than 1e-6.
         h : ndarray, shape (B, n_cbf)
             Barrier values.
+
+        The parts with no certified candidate are left in :attr:`unsolved` (copies and
+        robots, with the rows at this state in :attr:`last_rows`).
         """
         A, b, h = self.rows(p, v)
+        self.last_rows = (A, b)
+        h = h[:, :self.n_cbf]
+        self.unsolved: tuple[NDArray[np.int64], NDArray[np.int64]] = (np.zeros(0, int),) * 2
         B = p.shape[0]
         R = self._rob
         u = u_nom.copy()
@@ -189,20 +246,24 @@ class BatchBarriers:
         viol = np.full((B, R.size), -1.0)  # per enabled robot, its largest row violation
         if self.n_cbf:
             xr = xb[:, self._row_e]
-            r = A[..., 0] * xr[..., 0] + A[..., 1] * xr[..., 1] + A[..., 2] * xr[..., 2] - b
+            r = (A[:, :-1, 0] * xr[..., 0] + A[:, :-1, 1] * xr[..., 1]
+                 + A[:, :-1, 2] * xr[..., 2] - b[:, :-1])
             viol[:, self._with_rows] = np.maximum.reduceat(r, self._starts, axis=1)
         solve = viol.max(axis=1) > 1e-9
         found = np.ones(B, bool)
         changed = np.zeros(u.shape[:2], int)
         if not solve.any():
             return u, found, solve, changed, h
-        for part in self._parts:
+        for part in self._parts_sel:
             members = part[0]
             ci, mi = np.nonzero((viol[:, members] > 0.0) & solve[:, None])
             if ci.size:
                 ok, x = self._solve(part, ci, mi, A, b, u_nom)
                 found[ci[~ok]] = False
                 u[ci, R[members[mi]]] = x
+                if not ok.all():
+                    self.unsolved = (np.r_[self.unsolved[0], ci[~ok]],
+                                     np.r_[self.unsolved[1], R[members[mi[~ok]]]])
         diff = np.abs(u[:, R] - u_nom[:, R]).max(axis=2) > 1e-6
         changed[:, R] = solve[:, None] & diff
         return u, found, solve, changed, h
@@ -220,10 +281,21 @@ class BatchBarriers:
             if lo_ok[c]:
                 L[:, c] = np.maximum(L[:, c], -b[ci, lo[mi, c]])  # -x_c <= b
         gen = gen_all[mi]  # (K, nr)
-        nr = gen.shape[1]
         K, dim = ci.size, 3
         x0 = u_nom[ci, self._rob[e]]
         a_g, b_g = A[ci[:, None], gen], b[ci[:, None], gen]  # (K, nr, dim), (K, nr)
+        self.batch_solves += K
+        found = np.ones(K, bool)
+        x = np.minimum(np.maximum(x0, L), U)
+        todo = np.arange(K)
+        if gen.shape[1] > EXACT_ROWS:  # only the rows that can bind inside the box
+            todo, a_g, b_g = _binding_rows(a_g, b_g, U, L)
+            found[:] = False
+            found[todo] = True
+            if not todo.size:
+                return found, x
+            U, L, x0 = U[todo], L[todo], x0[todo]
+        nr = a_g.shape[1]
         # The first candidate of the exact solution, in numpy: x0 clipped to the tightened
         # box, taken when every general row holds (normalised, within the same tolerance)
         x_c = np.minimum(np.maximum(x0, L), U)
@@ -233,8 +305,7 @@ class BatchBarriers:
         a_n, b_n = a_g / nrm[..., None], b_g / nrm
         box_ok = (U >= L).all(axis=1)
         ok = (np.einsum("krc,kc->kr", a_n, x_c) <= b_n + tol[:, None]).all(axis=1) & box_ok
-        found = np.ones(K, bool)
-        x = x_c
+        fd = np.ones(todo.size, bool)
         rest = np.flatnonzero(~ok)
         for i in range(nr):  # then each general row alone, in the candidates' order
             if not rest.size:
@@ -242,12 +313,12 @@ class BatchBarriers:
             ok_i, x_i = _single_row(i, a_n[rest], b_n[rest], U[rest], L[rest], x0[rest],
                                     tol[rest])
             ok_i &= box_ok[rest]
-            x[rest[ok_i]] = x_i[ok_i]
+            x_c[rest[ok_i]] = x_i[ok_i]
             rest = rest[~ok_i]
         if rest.size:
-            found[rest], x[rest] = self._solve_exact(dim, nr, a_g[rest], b_g[rest], U[rest],
-                                                     L[rest], x0[rest])
-        self.batch_solves += K
+            fd[rest], x_c[rest] = self._solve_exact(dim, nr, a_g[rest], b_g[rest], U[rest],
+                                                    L[rest], x0[rest])
+        found[todo], x[todo] = fd, x_c
         return found, x
 
     def _solve_exact(self, dim: int, nr: int, a_g: F, b_g: F, U: F, L: F,
@@ -312,3 +383,22 @@ def _single_row(i: int, a: F, b: F, U: F, L: F, x0: F, tol: F) -> tuple[NDArray[
     others = np.delete(r, i, axis=1)
     ok &= (others <= tol[:, None]).all(axis=1)
     return ok, x
+
+
+def _binding_rows(a: F, b: F, U: F, L: F) -> tuple[NDArray[np.int64], F, F]:
+    """Per case, its rows that can bind inside the box ``[L, U]`` (a row with ``b_r >=
+    max_box a_r^T x`` holds on the whole box and cannot change the solution), first,
+    padded with empty rows ``0 x <= 1`` to the largest count; cases with more than
+    :data:`MAX_ROWS` are left out. Returns the cases kept and their rows."""
+    top = (np.einsum("krc,kc->kr", np.maximum(a, 0.0), U)
+           + np.einsum("krc,kc->kr", np.minimum(a, 0.0), L))  # max of a_r^T x over the box
+    bind = b < top
+    cnt = bind.sum(axis=1)
+    ok = np.flatnonzero(cnt <= MAX_ROWS)
+    width = int(cnt[ok].max()) if ok.size else 0
+    order = np.argsort(~bind[ok], axis=1, kind="stable")[:, :width]  # binding rows first
+    a_c = np.take_along_axis(a[ok], order[..., None], axis=1)
+    b_c = np.take_along_axis(b[ok], order, axis=1)
+    pad = np.arange(width)[None, :] >= cnt[ok][:, None]
+    a_c[pad], b_c[pad] = 0.0, 1.0
+    return ok, a_c, b_c
