@@ -21,10 +21,18 @@ Detection (:class:`StallDetector`)
     itself; a deadlocked one heads for POIs whose pull keeps growing.
     ``heading_angle = 180`` counts every POI (the rule without this condition). After a
     detection the detector starts afresh, so a stall that lasts is detected once per
-    window.
+    window; :attr:`StallDetector.run` counts the detections of one uninterrupted stall
+    (the robot slow and asking for motion throughout).
+
+Persistence
+    Only a stall that lasts ``persist`` consecutive windows starts an escape (the
+    ``persist``-th detection of one uninterrupted stall, and every one after it). A
+    robot held for one window that then leaves by itself (the controller turns once the
+    pull of another POI wins) is not deadlocked: an escape started there only trades the
+    controller's own choice for the detour target's, and was measured to cost more.
 
 Escape (:class:`DeadlockMonitor`)
-    At a detection, the POIs *blocked* from where the robot is are the ones it cannot get
+    At a persistent detection, the POIs *blocked* from where the robot is are the ones it cannot get
     closer to: a POI inside a no-fly zone whose nearest reachable point (the closest point
     of the area outside every zone) is within ``blocked_margin`` of the robot's distance to
     it. The *detour target* is the highest-priority POI that is neither blocked, nor
@@ -32,8 +40,8 @@ Escape (:class:`DeadlockMonitor`)
     this chain of escapes (consecutive escapes, each started during the previous one). For the escape window the controller sees every POI but the
     target with its weight scaled by ``escape_weight`` (0: ignored), so it heads for the
     target; normal operation resumes when the target is covered (a robot within the
-    coverage radius rho) or after ``escape_time`` seconds. A detection during an escape
-    starts a new one with the current target counted as tried.
+    coverage radius rho) or after ``escape_time`` seconds. A persistent detection during an
+    escape starts a new one with the current target counted as tried.
 """
 
 from __future__ import annotations
@@ -82,6 +90,8 @@ class DeadlockConfig(BaseModel):
     heading_angle: float = Field(default=60.0, gt=0, le=180,
                                  description="stall: the cost of the POIs within this angle"
                                  " of the issued curve's direction rises too [deg]")
+    persist: int = Field(default=2, ge=1, description="escape: only when the stall lasts"
+                         " this many consecutive windows")
     escape_time: float = Field(default=20.0, gt=0, description="longest escape window [s]")
     escape_weight: float = Field(default=0.0, ge=0, lt=1,
                                  description="scale of the non-target POIs during an escape")
@@ -171,11 +181,14 @@ class StallDetector:
         # (t, cost, per-POI terms or None) since the robot slowed
         self._hist: deque[tuple[float, float, F | None]] = deque()
         self.detections = 0
+        #: detections since the robot last moved (or stopped asking for motion)
+        self.run = 0
 
     def reset(self) -> None:
-        """Forget the history and the count (a new episode)."""
+        """Forget the history and the counts (a new episode)."""
         self._hist.clear()
         self.detections = 0
+        self.run = 0
 
     def update(self, t: float, speed: float, cost: float, intent: float = math.inf,
                terms: F | None = None, ahead: NDArray[np.bool_] | None = None) -> bool:
@@ -185,9 +198,11 @@ class StallDetector:
         stall only when it exceeds the detector's ``intent_speed`` (0: any). ``terms``
         (the per-POI costs ``h_i xi_i^2``) and ``ahead`` (a mask of the POIs the robot
         heads for now): the cost of the POIs ahead must rise over the window as well.
+        A detection raises :attr:`run`; a fast or idle sample sets it to 0.
         """
         if not speed < self.speed or not intent > self.intent_speed:
             self._hist.clear()
+            self.run = 0
             return False
         hist = self._hist
         hist.append((float(t), float(cost), None if terms is None else np.array(terms, float)))
@@ -202,6 +217,7 @@ class StallDetector:
                 and not np.sum(terms[ahead]) > np.sum(terms_start[ahead]) * rise):
             return False
         self.detections += 1
+        self.run += 1
         hist.clear()
         return True
 
@@ -212,13 +228,17 @@ class DeadlockStats:
 
     mode: str
     detections: int = 0
+    #: detections of a stall that lasted ``persist`` windows: escapes in mode escape (or
+    #: escapes that would start there, in mode detect, until the first one)
+    persistent: int = 0
     escapes: int = 0
     escape_time: float = 0.0
     events: list[dict[str, Any]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
-        return {"mode": self.mode, "detections": self.detections, "escapes": self.escapes,
+        return {"mode": self.mode, "detections": self.detections,
+                "persistent": self.persistent, "escapes": self.escapes,
                 "escape_time": self.escape_time, "events": list(self.events)}
 
 
@@ -315,6 +335,8 @@ class DeadlockMonitor:
                                        terms if drive is None else np.asarray(drive, float),
                                        self._ahead(xy, heading))
         self.stats.detections = self.detector.detections
+        stalled = stalled and self.detector.run >= c.persist
+        self.stats.persistent += int(stalled)
         if c.mode != "escape":
             return self.weights
         dist = np.linalg.norm(self.poi_xy - xy, axis=1)

@@ -3,8 +3,9 @@ docs/extensions.md ("Never worse").
 
 Each run is made with the same seed as ``mode: detect`` (stalls counted, nothing
 changed: the controller as without the monitor) and with the default (``mode: escape``).
-Until the first detection the two are the same computation (the escape's POI weights stay
-1), so a pair without a detection is identical by construction; on the packaged scenarios
+Until the first persistent detection (a stall lasting ``persist`` windows, the one that
+starts an escape) the two are the same computation (the escape's POI weights stay 1), so a
+pair without one is identical by construction; on the packaged scenarios
 both runs are made anyway and compared bit for bit. Runs:
 
 * every packaged scenario with the NMPC and the PTF (seed 0, the scenario's duration);
@@ -13,7 +14,8 @@ both runs are made anyway and compared bit for bit. Runs:
   5, 7, 9, plus one zone of radius 1 m centred on a POI drawn at random among those at
   least 1.5 m from the start (the paper's "no-fly zone that occludes a point of interest").
   Replicate r of level M draws from ``SeedSequence([BASE_SEED, M, r])``. The NMPC only
-  (``--random-ptf`` adds the PTF); the default run is made only where the detector fires.
+  (``--random-ptf`` adds the PTF); the default run is made only where the detect run has
+  a persistent detection (the escape fires).
 
 A pair is *identical* when the two trajectories are bit-identical (positions, heats); the
 table gives, per pair, the detections and the change of the cost integral of xi^T H xi.
@@ -63,7 +65,7 @@ def random_zone_scenario(m: int, r: int) -> dict[str, Any]:
 
 def run(task: tuple[str, Any, str, float | None, bool]) -> dict[str, Any]:
     """Both runs of one (scenario, policy) pair and their comparison (the default run
-    skipped when ``lazy`` and the detector never fired: it is the same run)."""
+    skipped when ``lazy`` and no stall persisted: the escape never fires, the same run)."""
     from heatmon import simulate
     from heatmon.stalls import visit_counts
     from heatmon.trajectory import trajectory_metrics
@@ -83,10 +85,11 @@ def run(task: tuple[str, Any, str, float | None, bool]) -> dict[str, Any]:
         out[mode] = {"T_f": m.T_f, "T_n": m.T_n, "T_o": m.T_o, "V": m.V,
                      "cost": float(np.sum(tr.cost)), "visits": visit_counts(tr),
                      "detections": int(sum(d.get("detections", 0) for d in dl)),
+                     "persistent": int(sum(d.get("persistent", 0) for d in dl)),
                      "escapes": int(sum(d.get("escapes", 0) for d in dl)),
                      "no_fly_violations": int(np.sum(tr.violations.get("no_fly", 0)))}
         trajs[mode] = tr
-        if lazy and mode == "detect" and out["detect"]["detections"] == 0:
+        if lazy and mode == "detect" and out["detect"]["persistent"] == 0:
             out["default"] = dict(out["detect"])
             out["identical"], out["cost_change"] = True, 0.0
             out["compared"] = "by construction"
@@ -105,7 +108,7 @@ def tasks(n_random: int, duration: float | None, random_ptf: bool = False,
           policies: tuple[str, ...] = ("nmpc", "ptf"),
           ) -> list[tuple[str, Any, str, float | None, bool]]:
     """The packaged scenarios (``configs``, default all; ``policies``), then ``n_random``
-    random zone scenarios (the default run only where the detector fires)."""
+    random zone scenarios (the default run only where the escape fires)."""
     from heatmon_env.scenario import list_configs
 
     names = [c for c in list_configs() if c not in NOT_SCENARIOS] if configs is None else configs
@@ -120,8 +123,8 @@ def tasks(n_random: int, duration: float | None, random_ptf: bool = False,
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table of the pairs."""
-    head = ("| scenario | policy | detections (detect) | escapes (default) | identical |"
-            " cost detect | cost default | change | T_f detect / default [s] |"
+    head = ("| scenario | policy | detections / persistent (detect) | escapes (default) |"
+            " identical | cost detect | cost default | change | T_f detect / default [s] |"
             " V detect / default [m/s] |\n|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for r in rows:
@@ -130,7 +133,8 @@ def table(rows: list[dict[str, Any]]) -> str:
                          f" not run: {r['error'][:60]} | — |")
             continue
         a, b = r["detect"], r["default"]
-        lines.append(f"| {r['scenario']} | {r['policy']} | {a['detections']} |"
+        lines.append(f"| {r['scenario']} | {r['policy']} | {a['detections']} /"
+                     f" {a.get('persistent', '—')} |"
                      f" {b['escapes']} | {'yes' if r['identical'] else 'no'} |"
                      f" {a['cost']:.0f} | {b['cost']:.0f} | {100 * r['cost_change']:+.1f} % |"
                      f" {a['T_f']:.1f} / {b['T_f']:.1f} | {a['V']:.3f} / {b['V']:.3f} |")
@@ -172,7 +176,12 @@ def main(argv: list[str] | None = None) -> int:
         "identical_without_detection": sum(r["identical"] for r in ok
                                            if r["detect"]["detections"] == 0),
         "without_detection": sum(r["detect"]["detections"] == 0 for r in ok),
+        "with_persistent": sum(r["detect"]["persistent"] > 0 for r in ok),
+        "identical_without_persistent": sum(r["identical"] for r in ok
+                                            if r["detect"]["persistent"] == 0),
         "changed": len(fired), "changed_lower_cost": sum(r["cost_change"] < 0 for r in fired),
+        "changed_higher_cost": sum(r["cost_change"] > 0 for r in fired),
+        "cost_changes_pct": sorted(round(100 * r["cost_change"], 2) for r in fired),
         "cpu_time": cpu,
     }
     cmd = "python scripts/deadlock_never_worse.py " + " ".join(
