@@ -7,7 +7,9 @@ rule (speed, intent and total cost over the window), of which the per-robot rule
 asks the pull of the POIs ahead to grow, detects a subset. A robot whose plain rule never
 fires therefore has no detection and no escape in the per-robot policy either, and its run
 is the same in every mode; a copy with a detection (:meth:`BatchStallDetector.detected`) is
-run again by itself, so the batch never answers for a stall.
+run again by itself, so the batch never answers for a stall. The detections of one
+uninterrupted stall are counted as there (``run``; ``persistent`` once it reaches
+``persist``), so under the plain rule the two report the same statistics.
 """
 
 from __future__ import annotations
@@ -60,6 +62,8 @@ class BatchStallDetector:
         self._cost = np.zeros((64, int(np.prod(self.shape, dtype=int))))  # their costs
         self._start = np.full(self.shape, -1, np.int64)  # first sample of the run; -1: none
         self.detections = np.zeros(self.shape, np.int64)
+        self.run = np.zeros(self.shape, np.int64)  # detections since the robot last moved
+        self.persistent = np.zeros(self.shape, np.int64)
         self._flat = np.arange(self._cost.shape[1])
 
     def update(self, t: float, speed: F, cost: F, intent: F) -> NDArray[np.bool_]:
@@ -84,12 +88,15 @@ class BatchStallDetector:
         slow = (speed < self.speed) & (intent > self.intent_speed)
         start = self._start
         start[~slow] = -1
+        self.run[~slow] = 0
         start[slow & (start < 0)] = k
         head = np.maximum(start, j)  # StallDetector's deque head: the window's start
         t_head = np.asarray(self._t)[head]
         c_head = self._cost[head.ravel(), self._flat].reshape(self.shape)
         hit = slow & ~(t - t_head < self.window - 1e-9) & (cost > c_head * (1 + self.min_rise))
         self.detections += hit
+        self.run += hit
+        self.persistent += hit & (self.run >= self.config.persist)
         start[hit] = -1
         return hit
 
@@ -99,5 +106,5 @@ class BatchStallDetector:
 
     def stats(self, index: tuple[int, ...]) -> dict[str, Any]:
         """``DeadlockStats.as_dict()`` of one robot (detect mode: no escapes)."""
-        return DeadlockStats(mode=self.config.mode,
-                             detections=int(self.detections[index])).as_dict()
+        return DeadlockStats(mode=self.config.mode, detections=int(self.detections[index]),
+                             persistent=int(self.persistent[index])).as_dict()

@@ -111,7 +111,7 @@ def test_reach_distances_and_the_central_poi_is_unreachable():
 def test_escape_targets_the_hottest_coverable_poi_and_ends_on_arrival():
     # zone of radius 1 at (0, 0) over POI 0; POIs 1 (cooler) and 2 (hotter) outside
     pois = [[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]]
-    cfg = DeadlockConfig(mode="escape", window=1.0)
+    cfg = DeadlockConfig(mode="escape", window=1.0, persist=1)
     mon = DeadlockMonitor(cfg, pois, radius=0.5, zones=[((0.0, 0.0), 1.0)])
     xi, h = np.array([20.0, 2.0, 5.0]), np.ones(3)
     w = None
@@ -125,9 +125,45 @@ def test_escape_targets_the_hottest_coverable_poi_and_ends_on_arrival():
     assert not mon.escaping and mon.stats.escapes == 1
 
 
+def _stand(mon: DeadlockMonitor, t0: float, t1: float, xi0: float = 5.0) -> float:
+    """Hold the robot still at the zone's edge from ``t0`` to ``t1``, its cost rising."""
+    k = 0
+    while t0 + k * DT <= t1 + 1e-9:
+        t = t0 + k * DT
+        mon.update(t, [0.0, -1.05], [0.0, 0.0], [xi0 + t, 1.0, 2.0], np.ones(3), intent=0.3)
+        k += 1
+    return t0 + k * DT
+
+
+def test_only_a_stall_that_lasts_two_windows_starts_an_escape():
+    pois = [[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]]
+    cfg = DeadlockConfig(window=1.0)
+    assert cfg.mode == "escape" and cfg.persist == 2
+    # held for one window (a detection), then it leaves by itself: no escape
+    mon = DeadlockMonitor(cfg, pois, 0.5, zones=[((0.0, 0.0), 1.0)])
+    t = _stand(mon, 0.0, 1.5)
+    assert mon.stats.detections == 1 and mon.stats.persistent == 0
+    assert not mon.escaping and mon.stats.escapes == 0
+    w = mon.update(t, [0.0, -1.2], [0.0, -0.3], [7.0, 1.0, 2.0], np.ones(3), intent=0.3)
+    np.testing.assert_array_equal(w, [1.0, 1.0, 1.0])  # moving: the stall is over
+    # stopped again: the stall before the move does not count towards this one
+    t = _stand(mon, t + DT, t + 1.1)
+    assert mon.stats.detections == 2 and mon.stats.escapes == 0
+    # the same stall for a second window without a pause: the escape, to the hottest POI
+    mon = DeadlockMonitor(cfg, pois, 0.5, zones=[((0.0, 0.0), 1.0)])
+    _stand(mon, 0.0, 2.05)
+    assert mon.stats.detections == 2 and mon.stats.persistent == 1
+    assert mon.escaping and mon.target == 2 and mon.stats.events[0]["t"] == 2.05
+    # detect mode counts the persistent detection and changes nothing
+    mon = DeadlockMonitor(DeadlockConfig(mode="detect", window=1.0), pois, 0.5,
+                          zones=[((0.0, 0.0), 1.0)])
+    _stand(mon, 0.0, 2.05)
+    assert (mon.stats.detections, mon.stats.persistent, mon.stats.escapes) == (2, 1, 0)
+    assert np.all(mon.weights == 1.0)
+
 
 def test_new_pois_end_an_escape():
-    cfg = DeadlockConfig(mode="escape", window=1.0)
+    cfg = DeadlockConfig(mode="escape", window=1.0, persist=1)
     mon = DeadlockMonitor(cfg, [[0.0, 0.0], [3.0, 0.0]], 0.5, zones=[((0.0, 0.0), 1.0)])
     for k in range(round(1.0 / DT) + 1):
         mon.update(k * DT, [0.0, -1.05], [0.0, 0.0], [5.0 + k, 1.0], np.ones(2))
@@ -158,6 +194,8 @@ def test_detect_mode_counts_without_changing_the_weights():
     ({"heading_angle": 0.0}, "deadlock.heading_angle", "greater than 0"),
     ({"heading_angle": 270.0}, "deadlock.heading_angle", "less than or equal to 180"),
     ({"heading_angle": float("inf")}, "deadlock.heading_angle", "finite"),
+    ({"persist": 0}, "deadlock.persist", "greater than or equal to 1"),
+    ({"persist": 1.5}, "deadlock.persist", "integer"),
 ])
 def test_bad_settings_are_refused_in_one_line(bad, field, says):
     for make in (NMPCPolicy, PTFPolicy):
@@ -183,10 +221,10 @@ def _check_escape(traj, cfg: DeadlockConfig) -> None:
     assert np.all(visits[reachable] >= 2), visits  # every reachable POI, repeatedly
     assert visits[2] == 0
     assert int(np.sum(traj.violations["no_fly"])) == 0  # measured from true distances
-    # no stall outlasts its detection: the window, plus the time to speed up again
-    assert longest_stall(traj, cfg.speed)[0] <= cfg.window + 1.0
+    # no stall outlasts its escape: persist windows, plus the time to speed up again
+    assert longest_stall(traj, cfg.speed)[0] <= cfg.persist * cfg.window + 1.0
     dl = traj.policy_stats["uav_0"].extra["deadlock"]
-    assert dl["detections"] >= 2 and dl["escapes"] == dl["detections"]
+    assert dl["persistent"] >= 2 and dl["escapes"] == dl["persistent"] < dl["detections"]
     report = metrics_report(traj)
     assert report["solver"]["uav_0"]["extra"]["deadlock"]["detections"] == dl["detections"]
     assert report["visits_i"] == visits.tolist()
@@ -209,7 +247,8 @@ def test_nmpc_leaves_the_central_zone_with_the_defaults_short():
     assert int(np.sum(traj.violations["no_fly"])) == 0
     visits = visit_counts(traj)
     assert visits[3] + visits[4] >= 1  # the far side, never reached without the escape
-    assert longest_stall(traj, 0.05)[0] <= DeadlockConfig().window + 1.0
+    cfg = DeadlockConfig()
+    assert longest_stall(traj, 0.05)[0] <= cfg.persist * cfg.window + 1.0
 
 
 def test_default_escape_is_bit_identical_where_the_robot_waits_usefully():

@@ -315,7 +315,7 @@ def test_deadlock_escape_never_targets_an_absent_poi():
 
     # zone over POI 0; POI 2 is the hottest but its slot is empty (ranked -inf): POI 1 instead
     pois = [[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]]
-    mon = DeadlockMonitor(DeadlockConfig(mode="escape", window=1.0), pois, radius=0.5,
+    mon = DeadlockMonitor(DeadlockConfig(mode="escape", window=1.0, persist=1), pois, radius=0.5,
                           zones=[((0.0, 0.0), 1.0)])
     xi, h = np.array([20.0, 2.0, 50.0]), np.ones(3)
     for k in range(21):  # stalled at the zone's edge, cost rising

@@ -102,6 +102,7 @@ def test_batched_stall_detector_equals_scalar():
         hits += int(got.sum())
     assert hits > 5
     assert batch.detections.tolist() == [d.detections for d in single]
+    assert batch.run.tolist() == [d.run for d in single]
 
 
 def test_batched_ptf_flags_a_copy_with_a_stall_for_its_own_run():
