@@ -1,17 +1,19 @@
 """The price of decentralisation: the decentralised NMPC against the centralised one
-(agents.central), the PTF and a learned policy where one fits; and the horizon study.
-Writes docs/central.md and its results.json.
+(agents.central), the PTF and a learned team (``--learned PATH``); and the horizon study.
+Writes docs/central.md and its results.json, and the headline tables into the marked
+section of docs/decentralised.md (``--decentralised-doc``).
 
 Runs (seed 0; every controller meets the same scenarios, paired):
 
 * Sec. V-C, ``three_uav_kd1`` and ``three_uav_kd0``: decentralised NMPC, centralised
-  NMPC, PTF (``--vc-duration``);
+  NMPC, PTF and the learned policy of ``--learned`` (``--vc-duration``);
 * the horizon study: both V-C configs, both NMPCs, T_f in ``--horizons``
   (``--horizon-duration``; the prediction step stays the control period);
 * ``--replicates`` random three-UAV scenarios per M in {5, 7, 9}: the Sec. VII map
   (6 m x 6 m, POIs uniform in [1, 5]^2, xi_0 uniform in [0, 10], K_d = 1, rho = 0.4 m)
   with the V-C robots started at (3, 2), (3, 3), (3, 4); replicate r of level M draws
-  from ``SeedSequence([BASE_SEED, M, r])`` (``--random-duration``).
+  from ``SeedSequence([BASE_SEED, M, r])`` (``--random-duration``); the same controllers
+  as V-C.
 
 The price of decentralisation of a metric is the decentralised value over the
 centralised one on the same scenario; the table gives its geometric mean over the
@@ -20,11 +22,11 @@ controller the mean metric with a 95 % t interval.
 
 Usage::
 
-    python scripts/central_study.py --out docs/central.md --workers 2
+    python scripts/central_study.py --out docs/central.md --workers 2 --learned models/ppo_team3
 
 ``--resume`` keeps the runs of an earlier call (``docs/central.runs.jsonl``, written as
-the runs finish) and makes only the missing ones; ``--report-only`` writes the page from
-the runs there.
+the runs finish) and makes only the missing ones (a learned model added later: only its
+runs); ``--report-only`` writes the page from the runs there.
 """
 
 from __future__ import annotations
@@ -40,11 +42,15 @@ from typing import Any
 
 import numpy as np
 
+import central_learned
+
 BASE_SEED = 3112
 CONTROLLERS = ("nmpc", "central", "ptf")
 NAMES = {"nmpc": "decentralised NMPC", "central": "centralised NMPC", "ptf": "PTF"}
 METRICS = ("heat_cost", "T_f", "T_n", "T_o", "V")
-LEARNED = "models/ppo_campaign"
+#: the section of docs/decentralised.md this script writes
+BEGIN = "<!-- central_study.py: price of decentralisation (generated) -->"
+END = "<!-- central_study.py: end -->"
 STARTS = ((3.0, 2.0, 1.0), (3.0, 3.0, 1.0), (3.0, 4.0, 1.0))
 
 
@@ -61,6 +67,18 @@ def random_team_scenario(m: int, r: int) -> dict[str, Any]:
     base["safety_distance"] = team["safety_distance"]
     base["robots"] = [{**rb, "start": list(s)} for rb, s in zip(team["robots"], STARTS)]
     return base
+
+
+def controllers(args: argparse.Namespace) -> tuple[str, ...]:
+    """The controllers of the V-C and random runs: the three, then the learned one."""
+    return CONTROLLERS + ((f"learned:{args.learned}",) if args.learned else ())
+
+
+def name(policy: str) -> str:
+    """The table name of a controller (``learned:PATH`` as ``learned (`PATH`)``)."""
+    if policy.startswith("learned:"):
+        return f"learned (`{policy.removeprefix('learned:')}`)"
+    return NAMES[policy]
 
 
 def run(task: tuple[str, str, Any, str, float, float | None]) -> dict[str, Any]:
@@ -93,15 +111,14 @@ def _key(group: str, name: str, policy: str, duration: float, horizon: float | N
 def tasks(args: argparse.Namespace) -> list[tuple[str, str, Any, str, float, float | None]]:
     out = []
     for sc in ("three_uav_kd1", "three_uav_kd0"):
-        out += [("V-C", sc, sc, pol, args.vc_duration, None) for pol in CONTROLLERS]
+        out += [("V-C", sc, sc, pol, args.vc_duration, None) for pol in controllers(args)]
         out += [("horizon", sc, sc, pol, args.horizon_duration, h)
                 for h in args.horizons for pol in ("nmpc", "central")]
     for m in (5, 7, 9):
         for r in range(args.replicates):
             sc = random_team_scenario(m, r)
             out += [("random", sc["name"], sc, pol, args.random_duration, None)
-                    for pol in CONTROLLERS]
-    out.append(("learned", "three_uav_kd1", "three_uav_kd1", f"learned:{LEARNED}", 1.0, None))
+                    for pol in controllers(args)]
     return out
 
 
@@ -143,9 +160,10 @@ def _count(rows: list[dict[str, Any]]) -> str:
 
 
 def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
-           cmd: str) -> tuple[str, dict[str, Any]]:
+           cmd: str) -> tuple[str, dict[str, Any], str]:
+    """The page, the summary numbers and the headline section of docs/decentralised.md."""
     ok = [r for r in rows if "error" not in r]
-    learned = next(r for r in rows if r["group"] == "learned")
+    pols = controllers(args)
     lines = ["# The price of decentralisation", "",
              "The paper's NMPC is decentralised: each agent optimises its own curve against the",
              "curves the others shared one period earlier. `agents.central` solves one problem",
@@ -169,7 +187,7 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
     for r in ok:
         if r["group"] == "V-C":
             med = r["solve_cpu_median"]
-            lines.append(f"| {r['scenario']} | {NAMES[r['policy']]} | {r['heat_cost']:.0f} |"
+            lines.append(f"| {r['scenario']} | {name(r['policy'])} | {r['heat_cost']:.0f} |"
                          f" {r['T_f']:.2f} | {r['T_n']:.3f} | {r['T_o']:.3f} | {r['V']:.3f} |"
                          f" {'—' if med is None else f'{1e3 * med:.1f}'} |")
     lines += ["", "The decentralised NMPC's solve time is one agent's (three solves per period);",
@@ -186,7 +204,7 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
     summary: dict[str, Any] = {}
     for level in ("5", "7", "9", "all"):
         names = [s for s in scen if level == "all" or s.startswith(f"team_M{level}_")]
-        for pol in CONTROLLERS:
+        for pol in pols:
             vals = {k: [by[(s, pol)][k] for s in names if (s, pol) in by] for k in METRICS}
             if not vals["T_f"]:
                 continue
@@ -196,13 +214,14 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
                 summary[f"{level}|{pol}|{k}"] = [mean, lo, hi]
                 cells.append(_fmt(mean, k) if math.isnan(lo) else
                              f"{_fmt(mean, k)} [{_fmt(lo, k)}, {_fmt(hi, k)}]")
-            lines.append(f"| {level} | {NAMES[pol]} | " + " | ".join(cells) + " |")
-    lines += ["", "### The price of decentralisation", "",
+            lines.append(f"| {level} | {name(pol)} | " + " | ".join(cells) + " |")
+    price = ["### The price of decentralisation", "",
               "Decentralised over centralised on the same scenario: geometric mean of the",
               "ratio with its 95 % bootstrap interval (10 000 resamples of the scenarios). A",
               "heat-cost ratio above 1 is what decentralisation costs; T_n above 1 and T_f, T_o",
               "below 1 would favour the decentralised controller.", "",
               "| M | scenarios | heat cost | T_f | T_n | T_o | V |", "|---|---|---|---|---|---|---|"]
+    lines.append("")
     for level in ("5", "7", "9", "all"):
         names = [s for s in scen if (level == "all" or s.startswith(f"team_M{level}_"))
                  and (s, "nmpc") in by and (s, "central") in by]
@@ -218,7 +237,20 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
             g, lo, hi = ratio_interval(dec, cen)
             summary[f"price|{level}|{k}"] = [g, lo, hi]
             cells.append(f"{g:.3f} [{lo:.3f}, {hi:.3f}]")
-        lines.append(f"| {level} | {len(names)} | " + " | ".join(cells) + " |")
+        price.append(f"| {level} | {len(names)} | " + " | ".join(cells) + " |")
+    lines += price
+    # the learned team
+    learned = [""]
+    if args.learned:
+        cmp = central_learned.comparison(rows, pols[-1], ratio_interval)
+        summary["learned"] = cmp
+        learned = central_learned.learned_lines(cmp, pols[-1])
+        learned += [central_learned.verdict(cmp, pols[-1]), ""]
+        lines += ["", "## The learned team", "", "Heat cost (V-C: one run; random: the mean"
+                  " over the scenarios every controller ran).", ""] + learned
+    else:
+        lines += ["", "## The learned team", "", "No learned policy given (`--learned PATH`).",
+                  ""]
     # horizon
     lines += ["", "## Horizon study", "",
               "Both NMPCs with T_f = " + ", ".join(f"{h:g}" for h in args.horizons)
@@ -228,20 +260,26 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
               "|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted((r for r in ok if r["group"] == "horizon"),
                     key=lambda r: (r["scenario"], r["horizon"], r["policy"])):
-        lines.append(f"| {r['scenario']} | {r['horizon']:g} | {NAMES[r['policy']]} |"
+        lines.append(f"| {r['scenario']} | {r['horizon']:g} | {name(r['policy'])} |"
                      f" {r['heat_cost']:.0f} | {r['T_f']:.2f} | {r['T_n']:.3f} |"
                      f" {r['T_o']:.3f} | {r['V']:.3f} | {1e3 * r['solve_cpu_median']:.1f} |"
                      f" {r['failures']} |")
-    lines += ["", "## Learned policy", ""]
-    if "error" in learned:
-        lines += [f"The one learned model shipped (`{LEARNED}`) does not fit a three-UAV team:",
-                  f"`{learned['error'].splitlines()[0]}`. It has no row here.", ""]
-    else:
-        lines += [f"`{LEARNED}` runs on the team; it is not yet part of the tables.", ""]
+    lines.append("")
     for r in rows:
-        if "error" in r and r["group"] != "learned":
+        if "error" in r:
             lines.append(f"- not run: {r['scenario']} {r['policy']}: {r['error'][:120]}")
-    return "\n".join(lines) + "\n", summary
+    head = ["## The price of decentralisation", "",
+            "Decentralised NMPC (the paper's), centralised NMPC (`agents.central`: one problem"
+            " for the whole team), PTF and the learned team (one shared policy, each UAV on"
+            " its own observation), paired on the same scenarios: the V-C scenarios"
+            f" ({args.vc_duration:g} s) and random three-UAV scenarios on the campaign map"
+            f" ({args.random_duration:g} s; {_count(ok)}). Heat cost: the sum over the"
+            " episode of ξᵀHξ per sample. Settings, the other metrics and the horizon study:"
+            " [central.md](central.md). Written by one command:", "", f"    {cmd}", "",
+            "### Heat cost", ""]
+    head += learned if args.learned else ["No learned policy given (`--learned PATH`).", ""]
+    head += price + [""]
+    return "\n".join(lines) + "\n", summary, "\n".join(head) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -254,7 +292,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--horizons", type=float, nargs="+", default=[1.5, 3.0, 6.0])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--groups", nargs="+", default=None,
-                    help="run only these groups (V-C, horizon, random, learned)")
+                    help="run only these groups (V-C, horizon, random)")
+    ap.add_argument("--learned", default=None, metavar="PATH",
+                    help="a learned model folder: its runs on the V-C and random scenarios")
+    ap.add_argument("--decentralised-doc", default=None, metavar="FILE",
+                    help="the page that gets the headline section (default:"
+                         " decentralised.md beside --out)")
     ap.add_argument("--resume", action="store_true", help="keep the runs made already")
     ap.add_argument("--report-only", action="store_true", help="no run: the page from the runs")
     args = ap.parse_args(argv)
@@ -268,15 +311,13 @@ def main(argv: list[str] | None = None) -> int:
         for line in jsonl.read_text().splitlines():
             r = json.loads(line)
             if _key(r["group"], r["scenario"], r["policy"], r.get("duration", 1.0),
-                    r["horizon"]) in keys or r["group"] == "learned":
+                    r["horizon"]) in keys:
                 rows.append(r)
     have = {_key(r["group"], r["scenario"], r["policy"], r.get("duration", 1.0), r["horizon"])
             for r in rows}
     todo = [] if args.report_only else [
         t for t in todo if _key(t[0], t[1], t[3], t[4], t[5]) not in have
         and (args.groups is None or t[0] in args.groups)]
-    if args.report_only and not any(r["group"] == "learned" for r in rows):
-        rows.append(run(next(t for t in tasks(args) if t[0] == "learned")))  # a quick check
     c0 = time.process_time()
     with ProcessPoolExecutor(max_workers=args.workers) as pool, open(jsonl, "a") as log:
         for fut in as_completed([pool.submit(run, t) for t in todo]):
@@ -292,9 +333,12 @@ def main(argv: list[str] | None = None) -> int:
     cmd = (f"python scripts/central_study.py --out {args.out} --vc-duration {args.vc_duration:g}"
            f" --horizon-duration {args.horizon_duration:g} --random-duration"
            f" {args.random_duration:g} --replicates {args.replicates} --horizons "
-           + " ".join(f"{h:g}" for h in args.horizons) + f" --workers {args.workers}")
-    text, summary = report(rows, args, cpu, cmd)
+           + " ".join(f"{h:g}" for h in args.horizons) + f" --workers {args.workers}"
+           + (f" --learned {args.learned}" if args.learned else ""))
+    text, summary, head = report(rows, args, cpu, cmd)
     out.write_text(text)
+    doc = Path(args.decentralised_doc or out.with_name("decentralised.md"))
+    central_learned.write_section(doc, head, BEGIN, END)
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                                 check=False).stdout.strip()

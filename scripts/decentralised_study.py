@@ -428,7 +428,13 @@ def main(argv: list[str] | None = None) -> int:
         {"settings": {"scenario": SCENARIO, "duration": args.duration, "seeds": args.seeds,
                       "drops": DROPS, "wall_time_s": wall, "commit": _commit()},
          "summary": summary, "runs": slim}, indent=1))
-    Path(args.doc).write_text(write_markdown(summary, runs, args, wall, figs))
+    doc = Path(args.doc)
+    text = write_markdown(summary, runs, args, wall, figs)
+    old = doc.read_text(encoding="utf-8") if doc.exists() else ""
+    mark = "<!-- central_study.py: price of decentralisation (generated) -->"
+    if mark in old:  # the section scripts/central_study.py writes stays
+        text = text.rstrip("\n") + "\n\n" + mark + old.split(mark, 1)[1]
+    doc.write_text(text)
     print(f"written {args.doc} and {figures}/ ({wall / 60:.1f} min)")
     return 0
 

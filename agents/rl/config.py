@@ -81,7 +81,11 @@ class FamilyConfig(_Strict):
     copies each; ``eval_counts``: the M of the model-selection episodes
     (``eval_episodes`` each, every ``eval_every`` decisions); ``cpu_limit`` [s]: the
     budget in CPU time of the training process; ``n_epochs``: PPO epochs per update;
-    ``width``: the set network's embedding width.
+    ``width``: the set network's embedding width; ``extra``: scenarios with their own POIs
+    (packaged names, files or mappings; same team size as the main scenario) trained on
+    beside the counts, ``copies`` copies each, and part of the model selection;
+    ``eval_duration`` [s]: the length of the model-selection episodes (default: each
+    scenario's own).
     """
 
     counts: Counts = [3, 4, 5, 6, 7, 8, 9]
@@ -92,6 +96,8 @@ class FamilyConfig(_Strict):
     eval_episodes: Count1 = 6
     n_epochs: Count1 = 5
     width: Count1 = 64
+    extra: list[str | dict[str, Any]] = []
+    eval_duration: Seconds | None = None
 
 
 class TrainConfig(_Strict):

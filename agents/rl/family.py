@@ -38,13 +38,17 @@ __all__ = ["family_curve", "family_heat_cost", "train_family", "train_from_famil
 SELECTION_SEED = 30_000
 
 
-def family_heat_cost(predict: Any, config: Any, m: int, layout: TokenLayout, n: int,
+def family_heat_cost(predict: Any, config: Any, m: int | None, layout: TokenLayout, n: int,
                      seed: int, *, action_hold: int, policy: str,
                      norm: ObsNormalization | None = None, duration: float | None = None,
                      overrides: dict[str, Any] | None = None) -> np.ndarray:
-    """Heat cost of ``n`` episodes (copies seeded ``seed + e``) at POI count ``m``."""
-    sc = load_scenario(config, **{**(overrides or {}), "pois.random.count": int(m)})
-    n_agents = len(sc.agent_names)
+    """Heat cost of ``n`` episodes (copies seeded ``seed + e``) at POI count ``m``
+    (``None``: the scenario's own POIs)."""
+    ov = dict(overrides or {})
+    if m is not None:
+        ov["pois.random.count"] = int(m)
+    sc = load_scenario(config, **ov)
+    m, n_agents = sc.poi_slots, len(sc.agent_names)
 
     def act(obs: np.ndarray) -> np.ndarray:
         o = layout.convert(obs, m, n_agents, False, time_feature=False)
@@ -69,14 +73,15 @@ def family_curve(log: dict[str, Any], path: str | Path,
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     steps = np.asarray(log["steps"]) / 1e6
     for m, costs in log["costs"].items():
-        line, = ax.plot(steps, costs, marker="o", label=f"M = {m} (held-out mean)")
+        tag = f"M = {m}" if m.isdigit() else m
+        line, = ax.plot(steps, costs, marker="o", label=f"{tag} (held-out mean)")
         for j, (name, ref) in enumerate((references or {}).items()):
             if m in ref:
                 ax.axhline(ref[m], color=line.get_color(), ls=(":", "--", "-.")[j % 3],
-                           lw=1, label=f"{name}, M = {m}")
+                           lw=1, label=f"{name}, {tag}")
     ax.set_yscale("log")
     ax.set_xlabel("decisions (million, all slots)")
-    ax.set_ylabel("∫ξᵀHξ dt per 150 s episode")
+    ax.set_ylabel(f"∫ξᵀHξ dt per {log.get('duration') or 150:g} s episode")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
@@ -95,10 +100,15 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
                  learning_rate: float = 3e-4, n_epochs: int = 5, net_arch: list[int] | None = None,
                  width: int = 64, eval_every: int = 250_000, eval_episodes: int = 6,
                  overrides: dict[str, Any] | None = None, torch_threads: int = 1,
-                 wall_limit_s: float | None = None, stop: Any = None, meta_extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                 wall_limit_s: float | None = None, stop: Any = None,
+                 meta_extra: dict[str, Any] | None = None, extra: list[Any] | None = None,
+                 eval_duration: float | None = None) -> dict[str, Any]:
     """Train, save ``model.zip`` (the best by held-out cost) and ``train_config.json``.
 
-    Returns the metadata written (``train_config.json`` holds it plus ``meta_extra``).
+    ``extra``: scenarios with their own POIs trained on beside the counts (``copies``
+    each) and part of the model selection; ``eval_duration``: the length [s] of the
+    selection episodes (default: each scenario's). Returns the metadata written
+    (``train_config.json`` holds it plus ``meta_extra``).
     """
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -110,18 +120,25 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
     out.mkdir(parents=True, exist_ok=True)
     ov = dict(overrides or {})
     probe = load_scenario(config, **ov)
-    n_agents = len(probe.agent_names)
-    layout = TokenLayout(max(max(counts), max(eval_counts)), n_agents)
+    extras = [load_scenario(x) for x in (extra or [])]
+    n_agents = max([len(probe.agent_names)] + [len(x.agent_names) for x in extras])
+    layout = TokenLayout(max([*counts, *eval_counts] + [x.poi_slots for x in extras]), n_agents)
     order = "set" if policy == "set" else "heat"
     venv = make_family_vec_env(config, counts, copies, layout, action_hold=action_hold,
-                               poi_order=order, overrides={**ov, "duration": float(duration)})
+                               poi_order=order, overrides=ov, extra=extras,
+                               duration=float(duration))
+    # model selection: every evaluation M of the main scenario, then each extra scenario
+    selection: list[tuple[str, Any, int | None, dict[str, Any]]] = (
+        [(str(m), config, int(m), ov) for m in eval_counts]
+        + [(x.name, x, None, {}) for x in extras])
     venv = VecNormalize(venv, norm_obs=policy == "mlp", norm_reward=True, clip_obs=10.0,
                         gamma=gamma)
     venv.seed(int(seed))
     arch = list(net_arch or [128, 128])
     pk = set_policy_kwargs(layout, arch, width) if policy == "set" else {"net_arch": arch}
-    log: dict[str, Any] = {"steps": [], "cpu_s": [], "costs": {str(m): [] for m in eval_counts},
-                           "geo_mean": [], "best_steps": None, "best_geo_mean": None}
+    log: dict[str, Any] = {"steps": [], "cpu_s": [], "costs": {k: [] for k, *_ in selection},
+                           "geo_mean": [], "best_steps": None, "best_geo_mean": None,
+                           "duration": eval_duration}
     best_dir = out / "best"
     best_dir.mkdir(exist_ok=True)
     cpu0, wall0 = time.process_time(), time.monotonic()
@@ -135,12 +152,12 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
                 return self.model.predict(o, deterministic=True)[0]
 
             means = []
-            for m in eval_counts:
-                c = family_heat_cost(predict, config, m, layout, eval_episodes,
-                                     seed + SELECTION_SEED + 100 * m,
+            for key, sc, m, sov in selection:
+                c = family_heat_cost(predict, sc, m, layout, eval_episodes,
+                                     seed + SELECTION_SEED + 100 * (m or 0),
                                      action_hold=action_hold, policy=policy, norm=norm,
-                                     overrides=ov)
-                log["costs"][str(m)].append(float(c.mean()))
+                                     overrides=sov, duration=eval_duration)
+                log["costs"][key].append(float(c.mean()))
                 means.append(float(c.mean()))
             geo = float(np.exp(np.mean(np.log(means))))
             log["steps"].append(int(self.num_timesteps))
@@ -192,6 +209,7 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
         "agents": list(maps),
         "norm_obs": policy == "mlp", "action_hold": int(action_hold), "time_feature": False,
         "poi_order": "set" if policy == "set" else "heat", "family_counts": list(counts),
+        "family_extra": [x.name for x in extras],
         "seed": int(seed), "copies_per_member": int(copies), "duration": float(duration),
         "gamma": gamma, "n_steps": int(n_steps), "batch_size": int(batch_size),
         "learning_rate": learning_rate, "n_epochs": int(n_epochs),
@@ -220,8 +238,10 @@ def train_from_family_config(cfg: Any, stop: Any = None) -> Path:
 
     fam = cfg.family or FamilyConfig()
     scenario = load_scenario(cfg.config, **cfg.overrides)
+    extras = [load_scenario(x).model_dump(mode="json") for x in fam.extra]  # written out
+    fam_record = fam.model_copy(update={"extra": extras})
     record = cfg.model_copy(update={"config": scenario.model_dump(mode="json"),
-                                    "overrides": {}, "family": fam}).model_dump(mode="json")
+                                    "overrides": {}, "family": fam_record}).model_dump(mode="json")
     train_family(scenario, cfg.out, counts=fam.counts, eval_counts=fam.eval_counts,
                  policy=cfg.policy, timesteps=cfg.timesteps, cpu_limit_s=fam.cpu_limit,
                  seed=cfg.seed, copies=fam.copies, action_hold=cfg.action_hold,
@@ -231,5 +251,6 @@ def train_from_family_config(cfg: Any, stop: Any = None) -> Path:
                  net_arch=cfg.net_arch, width=fam.width, eval_every=fam.eval_every,
                  eval_episodes=fam.eval_episodes, torch_threads=cfg.torch_threads,
                  wall_limit_s=cfg.time_limit, stop=stop,
-                 meta_extra={"train": record})
+                 meta_extra={"train": record}, extra=extras or None,
+                 eval_duration=fam.eval_duration)
     return Path(cfg.out)

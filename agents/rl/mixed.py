@@ -122,9 +122,11 @@ class MixedSetVecEnv(VecEnv):
 def make_family_vec_env(config: Any, counts: Sequence[int], copies: int, layout: TokenLayout,
                         *, action_mode: str = "velocity", action_hold: int = 1,
                         poi_order: str = "set", overrides: dict[str, Any] | None = None,
-                        monitor: bool = True) -> VecEnv:
+                        monitor: bool = True, extra: Sequence[Any] = (),
+                        duration: float | None = None) -> VecEnv:
     """One member per POI count in ``counts`` (``pois.random.count``), ``copies`` copies
-    each, as a :class:`MixedSetVecEnv` (in ``VecMonitor``)."""
+    each, then one per scenario of ``extra`` (its own POIs; only ``duration`` [s]
+    overridden), as a :class:`MixedSetVecEnv` (in ``VecMonitor``)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     import heatmon_env
@@ -132,9 +134,11 @@ def make_family_vec_env(config: Any, counts: Sequence[int], copies: int, layout:
 
     from .batched import NormalizedActionVecEnv
 
+    dur = {} if duration is None else {"duration": float(duration)}
+    scenarios = [load_scenario(config, **{**(overrides or {}), **dur, "pois.random.count": int(m)})
+                 for m in counts] + [load_scenario(x, **dur) for x in extra]
     members = []
-    for m in counts:
-        sc = load_scenario(config, **{**(overrides or {}), "pois.random.count": int(m)})
+    for sc in scenarios:
         members.append(NormalizedActionVecEnv(
             heatmon_env.vector_env(sc, int(copies), action_mode=action_mode),
             action_hold=action_hold))

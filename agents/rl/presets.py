@@ -16,6 +16,13 @@ observation and reward normalisation, and the model of the lowest mean heat cost
 on 50 s episodes, gamma = 0.98, PPO rollouts of 32 decisions per slot, minibatch 1024,
 5 epochs, heads of 128 x 128, 30 min of CPU, the model of the lowest held-out cost
 (geometric mean over M = 5, 7, 9, 4 episodes each, every 150 k decisions) kept.
+``team``: one shared policy for a three-UAV team (``scripts/rl_team.py`` gives the
+scenario: the campaign map with the V-C robots): the sorted MLP on the token layout
+(teammates as tokens, each UAV its own observation), random POIs at M = 5, 7, 9 and
+``three_uav_kd1`` / ``three_uav_kd0`` themselves, 16 copies each, 30 s training episodes,
+the model selection on 60 s episodes of every member (4 each, every 150 k decisions),
+minibatch 1536 (a fifth of the 7,680 decisions of a rollout); otherwise the ``family``
+settings.
 
 Explicit arguments override a preset's values.
 """
@@ -40,5 +47,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "family": {"counts": [3, 4, 5, 6, 7, 8, 9], "eval_counts": [5, 7, 9], "copies": 16,
                    "cpu_limit": 1800.0, "eval_every": 150_000, "eval_episodes": 4,
                    "n_epochs": 5, "width": 64},
+    },
+    "team": {
+        "policy": "mlp", "action_hold": 5, "duration": 30.0, "gamma": 0.98,
+        "net_arch": [128, 128], "n_steps": 32, "batch_size": 1536, "keep": "best",
+        "family": {"counts": [5, 7, 9], "eval_counts": [5, 7, 9], "copies": 16,
+                   "cpu_limit": 1800.0, "eval_every": 150_000, "eval_episodes": 4,
+                   "n_epochs": 5, "width": 64, "extra": ["three_uav_kd1", "three_uav_kd0"],
+                   "eval_duration": 60.0},
     },
 }
