@@ -21,8 +21,8 @@ scenario: the campaign map with the V-C robots): the sorted MLP on the token lay
 (teammates as tokens, each UAV its own observation), random POIs at M = 5, 7, 9 and
 ``three_uav_kd1`` / ``three_uav_kd0`` themselves, 16 copies each, 30 s training episodes,
 the model selection on 60 s episodes of every member (4 each, every 150 k decisions),
-minibatch 1536 (a fifth of the 7,680 decisions of a rollout); otherwise the ``family``
-settings.
+minibatch 512 and 10 epochs (150 gradient steps per rollout of 7,680 decisions, about the
+rate per decision of the ``campaign`` preset); otherwise the ``family`` settings.
 
 Explicit arguments override a preset's values.
 """
@@ -50,10 +50,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "team": {
         "policy": "mlp", "action_hold": 5, "duration": 30.0, "gamma": 0.98,
-        "net_arch": [128, 128], "n_steps": 32, "batch_size": 1536, "keep": "best",
+        "net_arch": [128, 128], "n_steps": 32, "batch_size": 512, "keep": "best",
         "family": {"counts": [5, 7, 9], "eval_counts": [5, 7, 9], "copies": 16,
                    "cpu_limit": 1800.0, "eval_every": 150_000, "eval_episodes": 4,
-                   "n_epochs": 5, "width": 64, "extra": ["three_uav_kd1", "three_uav_kd0"],
+                   "n_epochs": 10, "width": 64, "extra": ["three_uav_kd1", "three_uav_kd0"],
                    "eval_duration": 60.0},
     },
 }
