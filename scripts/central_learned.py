@@ -91,7 +91,8 @@ def verdict(cmp: dict[str, Any], learned: str) -> str:
           allm[learned] < min(allm["nmpc"], allm["ptf"])]
     where = ("on `three_uav_kd1` and on the mean of the random scenarios" if all(ok) else
              "on `three_uav_kd1` only" if ok[0] else
-             "on the mean of the random scenarios only" if ok[1] else "on neither")
+             "on the mean of the random scenarios only" if ok[1] else
+             "neither on `three_uav_kd1` nor on the mean of the random scenarios")
     return (f"The learned team's heat cost is below both the decentralised NMPC's and the"
             f" PTF's {where}.")
 

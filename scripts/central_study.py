@@ -173,8 +173,9 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
              "own constraints (10)-(11), (8)-(9), (18)-(20); it is built once per team and each",
              "call only updates parameters. It is solved with `sqpmethod` (qpOASES, exact",
              "Hessian, to convergence); the decentralised NMPC runs its default real-time",
-             "iteration. Heat cost: the sum over the episode of ξᵀHξ per sample, as",
-             "[decentralised.md](decentralised.md); T_f, T_n, T_o, V as Sec. VII.", "",
+             "iteration. Heat cost: ∫ξᵀHξ dt over the episode (the sum of the periods'",
+             "integrals), as [decentralised.md](decentralised.md); T_f, T_n, T_o, V as",
+             "Sec. VII.", "",
              ("Produced by one command (CPU time of all runs: "
              f"{cpu / 60:.1f} min):"), "", f"    {cmd}", "",
              (f"Durations: V-C {args.vc_duration:g} s, horizon study {args.horizon_duration:g} s,"
@@ -247,7 +248,7 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
         learned = central_learned.learned_lines(cmp, pols[-1])
         learned += [central_learned.verdict(cmp, pols[-1]), ""]
         lines += ["", "## The learned team", "", "Heat cost (V-C: one run; random: the mean"
-                  " over the scenarios every controller ran).", ""] + learned
+                  " over the scenarios every controller ran).", ""] + learned[:-1]
     else:
         lines += ["", "## The learned team", "", "No learned policy given (`--learned PATH`).",
                   ""]
@@ -273,12 +274,12 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
             " for the whole team), PTF and the learned team (one shared policy, each UAV on"
             " its own observation), paired on the same scenarios: the V-C scenarios"
             f" ({args.vc_duration:g} s) and random three-UAV scenarios on the campaign map"
-            f" ({args.random_duration:g} s; {_count(ok)}). Heat cost: the sum over the"
-            " episode of ξᵀHξ per sample. Settings, the other metrics and the horizon study:"
+            f" ({args.random_duration:g} s; {_count(ok)}). Heat cost: ∫ξᵀHξ dt over the"
+            " episode. Settings, the other metrics and the horizon study:"
             " [central.md](central.md). Written by one command:", "", f"    {cmd}", "",
             "### Heat cost", ""]
     head += learned if args.learned else ["No learned policy given (`--learned PATH`).", ""]
-    head += price + [""]
+    head += ["### Decentralised over centralised NMPC"] + price[1:] + [""]
     return "\n".join(lines) + "\n", summary, "\n".join(head) + "\n"
 
 
