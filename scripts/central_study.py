@@ -32,6 +32,7 @@ runs); ``--report-only`` writes the page from the runs there.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import subprocess
@@ -54,12 +55,18 @@ END = "<!-- central_study.py: end -->"
 STARTS = ((3.0, 2.0, 1.0), (3.0, 3.0, 1.0), (3.0, 4.0, 1.0))
 
 
-def random_team_scenario(m: int, r: int) -> dict[str, Any]:
-    """Replicate ``r`` of the three-UAV campaign map with ``m`` random POIs."""
+@functools.lru_cache(maxsize=1)
+def _maps() -> str:
+    """The V-C team and the campaign map as JSON (loaded once: a load reads every config)."""
     from heatmon_env.scenario import load_scenario
 
-    team = load_scenario("three_uav_kd1").model_dump(mode="json", exclude_none=True)
-    base = load_scenario("campaign_scenario").model_dump(mode="json", exclude_none=True)
+    return json.dumps([load_scenario(n).model_dump(mode="json", exclude_none=True)
+                       for n in ("three_uav_kd1", "campaign_scenario")])
+
+
+def random_team_scenario(m: int, r: int) -> dict[str, Any]:
+    """Replicate ``r`` of the three-UAV campaign map with ``m`` random POIs."""
+    team, base = json.loads(_maps())
     rng = np.random.default_rng(np.random.SeedSequence([BASE_SEED, m, r]))
     base["name"] = f"team_M{m}_r{r}"
     base["pois"] = {"positions": rng.uniform(1.0, 5.0, (m, 2)).round(6).tolist(),

@@ -4,6 +4,7 @@ decentralisation study reads and reports the learned rows."""
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -25,7 +26,8 @@ def test_shipped_team_deploys_on_three_uav_kd1_each_uav_on_its_own_view():
     assert cfg["family_extra"] == ["three_uav_kd1", "three_uav_kd0"]
     env = parallel_env("three_uav_kd1", action_mode="velocity", duration=1.0)
     obs, infos = env.reset(seed=0)
-    pols = {ag: LearnedPolicy(TEAM) for ag in env.possible_agents}
+    shared = LearnedPolicy(TEAM)  # one load (a few seconds); one copy per UAV
+    pols = {ag: copy.deepcopy(shared) for ag in env.possible_agents}
     for ag, pol in pols.items():
         pol.reset(env, ag)
     for _ in range(10):
