@@ -50,8 +50,8 @@ def comparison(rows: list[dict[str, Any]], learned: str, ratio: Any) -> dict[str
 def learned_lines(cmp: dict[str, Any], learned: str) -> list[str]:
     """The markdown table of the learned team against the three controllers."""
     path = learned.removeprefix("learned:")
-    out = ["| scenarios | learned | decentralised NMPC | centralised NMPC | PTF |"
-           " learned / dec. NMPC | learned / PTF | learned below dec. NMPC / PTF |",
+    out = [("| scenarios | learned | decentralised NMPC | centralised NMPC | PTF |"
+            " learned / dec. NMPC | learned / PTF | learned below dec. NMPC / PTF |"),
            "|---|---|---|---|---|---|---|---|"]
     for sc, c in cmp["vc"].items():
         if learned not in c or not all(p in c for p in ("nmpc", "central", "ptf")):

@@ -41,9 +41,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import central_learned
+import numpy as np
 
 BASE_SEED = 3112
 CONTROLLERS = ("nmpc", "central", "ptf")
@@ -254,8 +253,8 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
         summary["learned"] = cmp
         learned = central_learned.learned_lines(cmp, pols[-1])
         learned += [central_learned.verdict(cmp, pols[-1]), ""]
-        lines += ["", "## The learned team", "", "Heat cost (V-C: one run; random: the mean"
-                  " over the scenarios every controller ran).", ""] + learned[:-1]
+        lines += ["", "## The learned team", "", ("Heat cost (V-C: one run; random: the mean"
+                  " over the scenarios every controller ran)."), ""] + learned[:-1]
     else:
         lines += ["", "## The learned team", "", "No learned policy given (`--learned PATH`).",
                   ""]
@@ -277,13 +276,13 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, cpu: float,
         if "error" in r:
             lines.append(f"- not run: {r['scenario']} {r['policy']}: {r['error'][:120]}")
     head = ["## The price of decentralisation", "",
-            "Decentralised NMPC (the paper's), centralised NMPC (`agents.central`: one problem"
+            ("Decentralised NMPC (the paper's), centralised NMPC (`agents.central`: one problem"
             " for the whole team), PTF and the learned team (one shared policy, each UAV on"
             " its own observation), paired on the same scenarios: the V-C scenarios"
             f" ({args.vc_duration:g} s) and random three-UAV scenarios on the campaign map"
             f" ({args.random_duration:g} s; {_count(ok)}). Heat cost: ∫ξᵀHξ dt over the"
             " episode. Settings, the other metrics and the horizon study:"
-            " [central.md](central.md). Written by one command:", "", f"    {cmd}", "",
+            " [central.md](central.md). Written by one command:"), "", f"    {cmd}", "",
             "### Heat cost", ""]
     head += learned if args.learned else ["No learned policy given (`--learned PATH`).", ""]
     head += ["### Decentralised over centralised NMPC"] + price[1:] + [""]
