@@ -197,7 +197,7 @@ def nlp_functions(st: ProblemStructure, form: Formulation) -> dict[str, ca.Funct
 
     x, p, g = form.x, form.p, form.g
     n_x = x.numel()
-    rest = ca.sum1(form.terms[1:])
+    rest = ca.sum1(form.rest_terms)
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
     sx = {
         "rest0": ca.Function("nmpc_rest0", [x, p], [rest, g]),
@@ -205,7 +205,7 @@ def nlp_functions(st: ProblemStructure, form: Formulation) -> dict[str, ca.Funct
                              [rest, ca.gradient(rest, x), g, ca.jacobian(g, x)]),
         "rest2": ca.Function("nmpc_rest2", [x, p, lam_f, lam_g],
                              [ca.hessian(lam_f * rest + ca.dot(lam_g, g), x)[0]]),
-        "terms": ca.Function("nmpc_rest_terms", [x, p], [form.terms[1:]]),
+        "terms": ca.Function("nmpc_rest_terms", [x, p], [form.rest_terms]),
     }
     heat = {k: heat_sweep(st, form, k) for k in (0, 1, 2)}
     iy = free_xy_index(st)

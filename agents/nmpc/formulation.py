@@ -9,7 +9,7 @@ formulation as implemented.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -32,7 +32,7 @@ SLACK_L2 = 1.0e4
 COST_TERMS = ("heat", "J_v", "J_u", "J_r", "J_z", "slack")
 
 
-@dataclass
+@dataclass(eq=False)
 class Formulation:
     """The symbolic NLP ``min f(x, p) s.t. lbg <= g(x, p) <= ubg, lbx <= x <= ubx``.
 
@@ -44,14 +44,17 @@ class Formulation:
     planar position on the RK4 stage grid ``(2 N_f + 1, 2)`` and ``others`` the others'
     ``(2, (2 N_f + 1) N_others)`` (column ``q N_others + r``), the inputs of the heat
     prediction, from which :mod:`~agents.nmpc.derivatives` builds its sweep.
+
+    The symbolic heat prediction (the unrolled RK4 over ``N_f`` steps, most of the
+    formulation's construction time) is built on the first read of ``f``, ``terms`` or
+    ``residuals``: the compiled sweep needs only ``rest_terms`` (the cost terms after the
+    heat) and the prediction's inputs.
     """
 
     x: ca.SX
     p: ca.SX
-    f: ca.SX
     g: ca.SX
-    terms: ca.SX
-    residuals: ca.SX
+    rest_terms: ca.SX
     lbx: F
     ubx: F
     lbg: F
@@ -62,6 +65,35 @@ class Formulation:
     previous_basis: F
     stage_xy: ca.SX | None = None
     others: ca.SX | None = None
+    #: ``() -> (heat cost, its residuals)``, called once, on the first read of the cost
+    heat: Callable[[], tuple[ca.SX, ca.SX]] | None = field(default=None, repr=False)
+    #: the residuals after the heat's, in the order of ``residuals``
+    rest_residuals: tuple[ca.SX, ...] = field(default=(), repr=False)
+    _cost: tuple[ca.SX, ca.SX, ca.SX] | None = field(default=None, init=False, repr=False)
+
+    def _full_cost(self) -> tuple[ca.SX, ca.SX, ca.SX]:
+        if self._cost is None:
+            if self.heat is None:
+                raise ValueError("Formulation: no heat prediction to build the cost from")
+            heat, r_heat = self.heat()
+            terms = ca.vertcat(heat, self.rest_terms)  # COST_TERMS
+            self._cost = (ca.sum1(terms), terms, ca.vertcat(r_heat, *self.rest_residuals))
+        return self._cost
+
+    @property
+    def f(self) -> ca.SX:
+        """The cost, the sum of ``terms``."""
+        return self._full_cost()[0]
+
+    @property
+    def terms(self) -> ca.SX:
+        """The cost terms :data:`COST_TERMS`."""
+        return self._full_cost()[1]
+
+    @property
+    def residuals(self) -> ca.SX:
+        """``f = ||residuals||^2 + SLACK_L1 s``."""
+        return self._full_cost()[2]
 
 
 def parameter_layout(st: ProblemStructure) -> tuple[dict[str, slice], int]:
@@ -299,12 +331,14 @@ def formulate(st: ProblemStructure) -> Formulation:
     if st.buffered_halfspace and st.n_others:
         _buffered_halfspaces(c, st, pos_k, par("p0"), others)
 
-    heat, r_heat = _heat_cost(_heat_prediction(st, par, pos, others), par("h"))
+    def heat() -> tuple[ca.SX, ca.SX]:
+        return _heat_cost(_heat_prediction(st, par, pos, others), par("h"))
+
     j_v, r_v = _velocity_cost(st, vel_k)
     j_r, r_r = _reference_cost(st, pos_k, ca.reshape(par("prev"), d, n_f).T)
     j_s, r_s = _slack_penalty(slack)
-    terms = ca.vertcat(heat, j_v, j_u, j_r, j_z, j_s)  # COST_TERMS
-    residuals = [r for r in (r_heat, r_v, r_s, r_z, r_u, r_r) if r is not None]
+    rest_terms = ca.vertcat(j_v, j_u, j_r, j_z, j_s)  # COST_TERMS after the heat
+    residuals = tuple(r for r in (r_v, r_s, r_z, r_u, r_r) if r is not None)
 
     # (8): the free control points inside the area (hard bounds), slack >= 0
     hi = np.array(st.area[:d])
@@ -312,8 +346,8 @@ def formulate(st: ProblemStructure) -> Formulation:
     ubx = np.r_[np.tile(hi, len(st.free_rows)), np.inf]
     tau = np.arange(2 * n_f + 1) * st.dt / 2.0
     return Formulation(
-        x=x, p=p, f=ca.sum1(terms), g=ca.vertcat(*c.rows), terms=terms,
-        residuals=ca.vertcat(*residuals), lbx=lbx, ubx=ubx, lbg=np.asarray(c.lbg),
+        x=x, p=p, g=ca.vertcat(*c.rows), rest_terms=rest_terms, heat=heat,
+        rest_residuals=residuals, lbx=lbx, ubx=ubx, lbg=np.asarray(c.lbg),
         ubg=np.asarray(c.ubg), slices=slices, n_p=n_p,
         # the others' curves were issued one control period earlier
         others_basis=bezier.bernstein((tau + st.control_dt) / st.horizon),

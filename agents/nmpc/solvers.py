@@ -24,7 +24,8 @@ import shutil
 import sys
 import tempfile
 import warnings
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +46,7 @@ _log = logging.getLogger(__name__)
 ACCEPTED_STATUSES = frozenset({"Search_Direction_Becomes_Too_Small"})
 
 
-@dataclass
+@dataclass(eq=False)
 class Problem:
     """A built NLP: its structure and formulation, the solver and helper functions.
 
@@ -55,7 +56,8 @@ class Problem:
     formulation : Formulation
         Bounds, parameter layout and the Bernstein matrices of the parameters.
     solver : casadi.Function
-        ``nlpsol`` of the formulation.
+        ``nlpsol`` of the formulation; with ``solver="rti"`` (the fallback of the
+        real-time iteration) built on its first use, by ``make_solver``.
     terms : casadi.Function
         ``(x, p) -> `` the cost terms :data:`~agents.nmpc.formulation.COST_TERMS`.
     scorer : casadi.Function
@@ -70,11 +72,19 @@ class Problem:
 
     structure: ProblemStructure
     formulation: Formulation
-    solver: ca.Function
+    make_solver: Callable[[], ca.Function]
     terms: ca.Function
     scorer: ca.Function
     jit_used: bool = False
     functions: NLPFunctions | None = None
+    _solver: ca.Function | None = field(default=None, init=False, repr=False)
+
+    @property
+    def solver(self) -> ca.Function:
+        """The full solver (made on the first read)."""
+        if self._solver is None:
+            self._solver = self.make_solver()
+        return self._solver
 
     @property
     def compiled(self) -> bool:
@@ -109,15 +119,21 @@ def build_problem(st: ProblemStructure) -> Problem:
         nlp = {"x": form.x, "p": form.p, "f": form.f, "g": form.g}
         solver, jit_used = _make_solver(st, nlp, hess)
         terms = ca.Function("nmpc_terms", [form.x, form.p], [form.terms])
-        prob = Problem(st, form, solver, terms, candidate_scorer(form), jit_used)
+        prob = Problem(st, form, lambda: solver, terms, candidate_scorer(form), jit_used)
     else:
         key = nlp_key(st)
         funcs = _FUNCTIONS.get(key)
         if funcs is None:
             funcs = _FUNCTIONS[key] = nlp_library(st, form, compiled=find_compiler() is not None
                                                    or _warn_no_compiler())
-        solver = _make_sweep_solver(st, form, funcs, hess)
-        prob = Problem(st, form, solver, funcs["terms"], funcs["fg_map"], False, funcs)
+        def make_solver(funcs: NLPFunctions = funcs) -> ca.Function:
+            return _make_sweep_solver(st, form, funcs, hess)
+
+        prob = Problem(st, form, make_solver, funcs["terms"], funcs["fg_map"], False, funcs)
+        # the real-time iteration's fallback is built when it is first needed, unless
+        # options were given (built now, so that a bad one fails at reset)
+        if st.solver != "rti" or st.solver_options != "{}":
+            prob.solver  # noqa: B018
     _CACHE[st] = prob
     return prob
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linprog
 
 __all__ = ["least_violation"]
 
@@ -42,6 +41,8 @@ def least_violation(a: F, b: F, box: F) -> F | None:
     -------
     ndarray of shape (n_var,), or None when the LP fails.
     """
+    from scipy.optimize import linprog  # here: scipy.optimize's import is most of a run's start
+
     n = a.shape[1]
     norm = np.sqrt(np.einsum("ij,ij->i", a, a))
     keep = (norm > 1e-12) & np.isfinite(b)
