@@ -68,6 +68,8 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
             if call is not None and key[1] in ("rti", "scorer", "solver", "terms"):
                 pol._calls[key] = t = _Timed(call)
                 timed.append(t)
+                if getattr(pol, "_rti_call", None) is call:  # the act's own binding
+                    pol._rti_call = t
     acts = 0.0
     periods = 0
     while env.agents:

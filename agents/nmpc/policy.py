@@ -11,7 +11,6 @@ import dataclasses
 import time
 from typing import TYPE_CHECKING, Any
 
-import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
@@ -21,14 +20,13 @@ from heatmon_env.info_arrays import others_array
 from heatmon_env.scenario_solver import check_solver_options
 
 from ..base import Policy, SolverStats, register_policy
-from ..deadlock import (DeadlockMonitor, deadlock_config, monitor_for, planned_heading,
-                        planned_speed)
+from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_heading
 from ..validation import validate_options
 from .calls import BufferedCall
 from .config import NMPCConfig, scenario_settings
 from .formulation import COST_TERMS, control_points
-from .rti import QP_OK
-from .solvers import ACCEPTED_STATUSES, Problem, build_problem, quiet_stdout
+from .solve import SolverCalls
+from .solvers import ACCEPTED_STATUSES, Problem, build_problem
 from .structure import nmpc_config, options_key, problem_structure
 from .warm_start import WarmStart
 
@@ -44,7 +42,7 @@ STATS_LEVELS = ("lean", "full")
 
 
 @register_policy("nmpc")
-class NMPCPolicy(Policy):
+class NMPCPolicy(SolverCalls, Policy):
     """Decentralised Bezier NMPC for one agent (Pagano et al., Sec. III-E, IV).
 
     ## Model
@@ -144,7 +142,7 @@ class NMPCPolicy(Policy):
         self.options = options
         self.problem: Problem | None = None
         self._warm_start = WarmStart()
-        self._calls: dict[tuple[int, str], BufferedCall] = {}
+        self._calls: dict[tuple[int, str], BufferedCall | None] = {}
         self._reset_stats()
 
     # ------------------------------------------------------------------ episode
@@ -204,27 +202,9 @@ class NMPCPolicy(Policy):
         self._lam_x = np.zeros(form.lbx.size)
         self._lam_g = np.zeros(form.lbg.size)
         self._rti_iterations = np.array([float(self.config.rti_iterations)])
+        # the compiled real-time iteration's buffered call, or None (interpreted, no rti)
+        self._rti_call = self._call(self.problem, "rti") if self._rti_fn else None
         self._reset_stats()
-
-    # ------------------------------------------------------------------ buffers
-    def _call(self, problem: Problem, name: str) -> BufferedCall | None:
-        """The buffered evaluation of one of ``problem``'s functions (made on first use)."""
-        key = (id(problem), name)
-        call = self._calls.get(key)
-        if call is None and key not in self._calls:
-            fn = {"solver": problem.solver, "terms": problem.terms, "scorer": problem.scorer,
-                  "rti": problem.functions["rti"] if problem.functions else None}[name]
-            if not isinstance(fn, ca.Function):
-                self._calls[key] = None  # the interpreted real-time iteration: a callable
-                return None
-            with quiet_stdout():  # a solver's memory (qpOASES prints its banner) is made here
-                call = self._calls[key] = BufferedCall(fn)
-            if name == "solver":
-                form = problem.formulation
-                for arg, val in (("lbx", form.lbx), ("ubx", form.ubx), ("lbg", form.lbg),
-                                 ("ubg", form.ubg)):
-                    call.arg(arg)[:] = val
-        return call
 
     # ------------------------------------------------------------------ act
     def parameters(self, info: AgentInfo) -> tuple[F, F]:
@@ -265,65 +245,10 @@ class NMPCPolicy(Policy):
         scorer = self._call(pr, "scorer") if pr.functions else pr.scorer
         return self._warm_start(pr.structure, pr.formulation, scorer, prev, p, last_ok)
 
-    def call_solver(self, x0: F, p: F) -> tuple[dict, dict]:
-        """One solve from ``x0``, warm-started multipliers; the result and solver stats.
-
-        ``solver="rti"``: the real-time iteration, and the full ``sqp`` solve from the
-        same start when its QP fails or its result is not finite (counted in
-        ``stats().extra["rti_fallbacks"]``).
-        """
-        pr = self._problem()
-        if self._rti_fn:
-            res, stats = self._rti(pr, x0, p)
-            if stats["success"]:
-                return res, stats
-            self.rti_fallbacks += 1
-            res, stats = self._full_solve(pr, x0, p)
-            stats["return_status"] = f"rti_fallback: {stats.get('return_status')}"
-            return res, stats
-        return self._full_solve(pr, x0, p)
-
-    def _full_solve(self, pr: Problem, x0: F, p: F) -> tuple[dict, dict]:
-        call = self._call(pr, "solver")
-        call.arg("x0")[:] = x0
-        call.arg("p")[:] = p
-        call.arg("lam_x0")[:] = self._lam_x
-        call.arg("lam_g0")[:] = self._lam_g
-        call()
-        return {"x": call.out("x"), "lam_x": call.out("lam_x"),
-                "lam_g": call.out("lam_g")}, call.stats()
-
-    def _rti(self, pr: Problem, x0: F, p: F) -> tuple[dict, dict]:
-        call = self._call(pr, "rti")
-        if call is None:  # interpreted
-            x, lam_x, lam_g, info = pr.functions["rti"](x0, p, self._lam_g,
-                                                       int(self._rti_iterations[0]))
-        else:
-            args = call.args
-            args[0][:] = x0
-            args[1][:] = p
-            args[2][:] = self._lam_g
-            args[3][:] = self._rti_iterations
-            call()
-            x, lam_x, lam_g, info = call.res
-        ok = int(info[0]) in QP_OK and bool(np.isfinite(x).all())
-        status = "rti" if ok else f"rti_qp_failed: {int(info[0])}"
-        return ({"x": x, "lam_x": lam_x, "lam_g": lam_g},
-                {"success": ok, "return_status": status, "iter_count": int(info[1])})
-
     def control_points(self, x: F, p: F) -> F:
         """The control points ``(4, d)`` of decision vector ``x`` under parameters ``p``."""
         pr = self._problem()
         return control_points(pr.structure, pr.formulation.slices, x, p)
-
-    def _cost_terms(self, pr: Problem, x: F, p: F) -> list[float]:
-        if pr.functions is None:
-            return np.asarray(pr.terms(x, p), float).ravel().tolist()
-        call = self._call(pr, "terms")
-        call.args[0][:] = x
-        call.args[1][:] = p
-        call()
-        return call.res[0].tolist()
 
     def act(self, observation: np.ndarray, info: AgentInfo) -> np.ndarray:
         """Solve the NMPC and return the 12 control points (flattened, world frame)."""
@@ -333,29 +258,37 @@ class NMPCPolicy(Policy):
         c0 = time.thread_time()
         rank = None
         poi_xy = None  # fixed without POI events: the monitor has them from reset
+        xi = info["xi"]
         if self._events:
             poi_xy = info["poi_xy"]
             active = info.get("poi_active")  # an absent POI is no detour target
             if active is not None and not np.all(active):
-                rank = np.where(active, self._h * np.asarray(info["xi"], float) ** 2, -np.inf)
-        self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"],
-                                           info["xi"], self._h, priority=rank, poi_xy=poi_xy,
-                                           intent=planned_speed(info, self._horizon),
-                                           heading=planned_heading(info))
+                rank = np.where(active, self._h * np.asarray(xi, float) ** 2, -np.inf)
+        heading = planned_heading(info)  # planned_speed's |heading| / T_f, computed once
+        self._poi_w = self._monitor.update(info["t"], info["position"], info["velocity"], xi,
+                                           self._h, priority=rank, poi_xy=poi_xy,
+                                           intent=float(np.hypot(*heading)) / self._horizon,
+                                           heading=heading)
         p, prev = self.parameters(info)
         x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0
         out = np.zeros((4, 3))
+        x = lam_x = lam_g = None
         try:
-            res, stats = self.call_solver(x0, p)
-            x = np.asarray(res["x"], float).ravel()
-            status = str(stats.get("return_status", "unknown"))
-            iters = int(stats.get("iter_count", 0) or 0)
-            ok = (bool(stats.get("success", False)) or status in ACCEPTED_STATUSES) and bool(
-                np.isfinite(x).all())
+            if self._rti_call is not None:  # the compiled real-time iteration, no dicts
+                x, lam_x, lam_g, ok, status, iters = self._rti_compiled(x0, p)
+            if not ok:
+                res, stats = (self._rti_fallback(pr, x0, p) if x is not None else
+                              self.call_solver(x0, p))
+                x = np.asarray(res["x"], float).ravel()
+                lam_x, lam_g = res["lam_x"], res["lam_g"]
+                status = str(stats.get("return_status", "unknown"))
+                iters = int(stats.get("iter_count", 0) or 0)
+                ok = (bool(stats.get("success", False)) or status in ACCEPTED_STATUSES) and bool(
+                    np.isfinite(x).all())
             if ok:
-                self._lam_x[:] = res["lam_x"]
-                self._lam_g[:] = res["lam_g"]
+                self._lam_x[:] = lam_x
+                self._lam_g[:] = lam_g
                 if self._full:
                     self._terms.append(self._cost_terms(pr, x, p))
         except Exception as err:  # noqa: BLE001  (never crash a rollout)
@@ -363,10 +296,11 @@ class NMPCPolicy(Policy):
         d = self._d
         if ok:
             state = self._state
-            state[0] = self._v["p0"]
-            state[1] = self._v["v0"]
+            v = self._v
+            state[0] = v["p0"]
+            state[1] = v["v0"]
             if st.acc_continuity:
-                state[2] = self._v["a0"]
+                state[2] = v["a0"]
             nfix = self._fixed_w.shape[0]
             np.matmul(self._fixed_w, state, out=out[:nfix, :d])
             out[nfix:, :d] = x[: self._n_free].reshape(-1, d)
