@@ -9,7 +9,8 @@ evaluation of the NLP's cost and constraints). Reported per agent and period: th
 act's CPU time, the solve's, the scorer's (averaged over all periods), and the rest (the
 Python work of the act: parameters, the warm start's choice, the stall detector, the
 control points), with the rest as a fraction of the solve -- with and without the scorer
-counted as part of the solver's work.
+counted as part of the solver's work -- and the stall monitor's update (``agents.deadlock``,
+called by the act) timed apart, as part of the rest.
 
 Run from the repository root::
 
@@ -70,6 +71,18 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
                 timed.append(t)
                 if getattr(pol, "_rti_call", None) is call:  # the act's own binding
                     pol._rti_call = t
+    monitor = [0.0]
+    for pol in pols:  # the stall monitor's update, timed apart (agents.deadlock's work)
+        upd = pol._monitor.update
+
+        def timed_update(*a, _upd=upd, **k):
+            c = time.thread_time()
+            try:
+                return _upd(*a, **k)
+            finally:
+                monitor[0] += time.thread_time() - c
+
+        pol._monitor.update = timed_update
     acts = 0.0
     periods = 0
     while env.agents:
@@ -88,11 +101,13 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
     solve, scorer, terms = by["solve"], by["scorer"], by["terms"]
     act = acts * per
     rest = act - solve - scorer - terms
+    mon = monitor[0] * per
     level = getattr(pols[0], "stats_level", "full (no levels)")  # the level the policy ran
     return {"config": config, "agents": n, "periods": periods, "stats": level,
             "act_us": act, "solve_us": solve, "scorer_us": scorer, "terms_us": terms,
-            "rest_us": rest,
+            "rest_us": rest, "monitor_us": mon,
             "rest_over_solve": rest / solve, "rest_over_solve_and_scorer": rest / (solve + scorer),
+            "rest_without_monitor_over_solve": (rest - mon) / solve,
             "failures": sum(p.stats().failures for p in pols)}
 
 
@@ -106,13 +121,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = [closed_loop(c, args.duration, args.stats) for c in args.configs.split(",")]
     print("| config | agents | stats | act µs | solve µs | scorer µs | cost terms µs | rest µs |"
-          " rest / solve | rest / (solve + scorer) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          " of it stall monitor µs | rest / solve | rest / (solve + scorer) |"
+          " rest without the monitor / solve |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['config']} | {r['agents']} | {r['stats']} | {r['act_us']:.0f} |"
               f" {r['solve_us']:.0f} | {r['scorer_us']:.0f} | {r['terms_us']:.0f} |"
-              f" {r['rest_us']:.0f} |"
-              f" {100 * r['rest_over_solve']:.0f} % | {100 * r['rest_over_solve_and_scorer']:.0f} % |")
+              f" {r['rest_us']:.0f} | {r['monitor_us']:.0f} |"
+              f" {100 * r['rest_over_solve']:.0f} % | {100 * r['rest_over_solve_and_scorer']:.0f} % |"
+              f" {100 * r['rest_without_monitor_over_solve']:.0f} % |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"rows": rows, "cpu_info": _cpu()}, indent=2))
