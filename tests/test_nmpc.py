@@ -416,3 +416,28 @@ def test_stats_levels_change_only_the_statistics():
     assert scored == list(range(0, 20, nmpc.MULTISTART_PERIOD))
     assert all(len(scores[k]) == nmpc.N_CANDIDATES for k in scored)
     assert SolverStats.from_dict(json.loads(json.dumps(full.as_dict()))) == full
+
+
+def test_the_rti_builds_its_symbolic_cost_and_its_fallback_on_first_use():
+    import casadi as ca
+
+    from agents.nmpc import NMPCPolicy, clear_cache
+
+    clear_cache()  # a problem of its own, untouched by the other tests
+    env = heatmon_env.parallel_env("single_uav", action_mode="bezier", info_mode="structured")
+    _, infos = env.reset(seed=0)
+    pol = NMPCPolicy()
+    pol.reset(env, "uav_0")
+    pr, form = pol.problem, pol.problem.formulation
+    assert pr._solver is None and form._cost is None  # nothing the real-time iteration reads
+    p = pol.parameters(infos["uav_0"])[0].copy()
+    x = np.r_[0.5 * form.ubx[:-1], 0.1]
+    # the symbolic cost, built now, is the compiled sweep's term by term
+    sym = np.asarray(ca.Function("t", [form.x, form.p], [form.terms])(x, p)).ravel()
+    np.testing.assert_allclose(sym, np.asarray(pr.terms(x, p)).ravel(), rtol=1e-9, atol=1e-9)
+    assert sym.size == len(nmpc.COST_TERMS) and form._cost is not None
+    solver = pr.solver  # the full sqp solve, made once on its first use
+    assert pr.solver is solver and "x0" in solver.name_in()
+    trusted = NMPCPolicy(trust=True, solver_options={"verbose_init": False})
+    trusted.reset(env, "uav_0")  # options given: built in reset, so a bad one fails there
+    assert trusted.problem._solver is not None

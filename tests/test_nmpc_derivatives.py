@@ -204,9 +204,9 @@ def test_rti_qp_failure_falls_back_to_sqp_and_is_counted():
     pol.reset(env, "uav_0")
     ref = nmpc.NMPCPolicy(solver="sqp")
     ref.reset(env, "uav_0")
-    pol._rti = lambda pr, x0, p: ({"x": x0, "lam_x": x0 * 0, "lam_g": pol._lam_g},
-                                  {"success": False, "return_status": "rti_qp_failed: -1",
-                                   "iter_count": 1})
+    # the act's compiled iteration reports a failed QP (as DAQP's exit flag -1 would)
+    pol._rti_compiled = lambda x0, p: (x0, x0 * 0, pol._lam_g, False, "rti_qp_failed: -1", 1)
+    assert pol._problem()._solver is None  # the fallback is made when first needed
     a, b = pol.act(obs["uav_0"], infos["uav_0"]), ref.act(obs["uav_0"], infos["uav_0"])
     np.testing.assert_allclose(a, b, atol=1e-9)
     st = pol.stats()

@@ -202,8 +202,10 @@ class NMPCPolicy(SolverCalls, Policy):
         self._lam_x = np.zeros(form.lbx.size)
         self._lam_g = np.zeros(form.lbg.size)
         self._rti_iterations = np.array([float(self.config.rti_iterations)])
-        # the compiled real-time iteration's buffered call, or None (interpreted, no rti)
-        self._rti_call = self._call(self.problem, "rti") if self._rti_fn else None
+        # the compiled real-time iteration's buffered call, which act() calls directly; None
+        # without it (interpreted, another solver) or when a subclass wraps call_solver
+        direct = self._rti_fn and type(self).call_solver is SolverCalls.call_solver
+        self._rti_call = self._call(self.problem, "rti") if direct else None
         self._reset_stats()
 
     # ------------------------------------------------------------------ act
@@ -275,17 +277,19 @@ class NMPCPolicy(SolverCalls, Policy):
         out = np.zeros((4, 3))
         x = lam_x = lam_g = None
         try:
-            if self._rti_call is not None:  # the compiled real-time iteration, no dicts
+            if self._rti_call is not None and "call_solver" not in self.__dict__:
+                # the compiled real-time iteration, without call_solver's dicts
                 x, lam_x, lam_g, ok, status, iters = self._rti_compiled(x0, p)
             if not ok:
                 res, stats = (self._rti_fallback(pr, x0, p) if x is not None else
                               self.call_solver(x0, p))
                 x = np.asarray(res["x"], float).ravel()
-                lam_x, lam_g = res["lam_x"], res["lam_g"]
                 status = str(stats.get("return_status", "unknown"))
                 iters = int(stats.get("iter_count", 0) or 0)
                 ok = (bool(stats.get("success", False)) or status in ACCEPTED_STATUSES) and bool(
                     np.isfinite(x).all())
+                if ok:
+                    lam_x, lam_g = res["lam_x"], res["lam_g"]
             if ok:
                 self._lam_x[:] = lam_x
                 self._lam_g[:] = lam_g

@@ -39,8 +39,12 @@ class SolverCalls:
         key = (id(problem), name)
         call = self._calls.get(key)
         if call is None and key not in self._calls:
-            fn = {"solver": problem.solver, "terms": problem.terms, "scorer": problem.scorer,
-                  "rti": problem.functions["rti"] if problem.functions else None}[name]
+            if name == "rti":
+                fn = problem.functions["rti"] if problem.functions else None
+            elif name == "solver":  # the full solver is made on its first read
+                fn = problem.solver
+            else:
+                fn = {"terms": problem.terms, "scorer": problem.scorer}[name]
             if not isinstance(fn, ca.Function):
                 self._calls[key] = None  # the interpreted real-time iteration: a callable
                 return None
