@@ -159,6 +159,12 @@ class DeadlockMonitor:
         (M,) array
             1 in normal operation; during an escape 1 for the target and
             ``escape_weight`` for the others (the policy's own buffer).
+
+        Notes
+        -----
+        A sample that cannot count towards a stall (:meth:`StallDetector.moving`) reads
+        neither ``xi``, ``h``, ``drive``, ``heading`` nor ``priority``, and ``xy`` only
+        during an escape: their cost is paid only when a decision can depend on them.
         """
         c = self.config
         if c.mode == "off":
