@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from .robots import double_integrator, saturate, uav_tracking_law
 from .safety.neighbours import NeighbourTest
 from .safety.relaxed import least_violation
+from .step_result import StepResult
 
 __all__ = ["SPARSE_AFTER", "NeighbourPeriod"]
 
@@ -61,8 +62,6 @@ class NeighbourPeriod:
 
     def step(self, cp: F):
         """Advance the world's team and heats one period; returns its ``StepResult``."""
-        from .world import StepResult
-
         w = self.world
         team, sf, bar = w.team, w.safety, self.barriers
         n_sub, dt, n = w.n_sub, w.dt, w.n
