@@ -27,7 +27,7 @@ import numpy as np
 from heatmon_env.atomic import replacing, write_text
 from heatmon_env.scenario import Scenario
 
-from .run_support import save_model
+from .run_support import save_curve, save_model
 
 __all__ = ["DEFAULT_REFERENCES", "evaluate_heat_cost", "heat_cost_eval_callback",
            "heat_cost_of_return", "learning_curve", "reference_costs", "write_references"]
@@ -197,10 +197,7 @@ def learning_curve(evaluations: str | Path, path: str | Path,
     ax.set_ylabel(r"episode heat cost $\int \xi^T H \xi\, dt$")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    with replacing(path) as tmp:
-        fig.savefig(tmp, dpi=120)
-    return Path(path)
+    return save_curve(fig, path)
 
 
 def write_references(path: Path, seeds: Sequence[int], costs: Mapping[str, Sequence[float]],

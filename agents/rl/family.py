@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from heatmon_env.atomic import replacing, write_text
+from heatmon_env.atomic import write_text
 from heatmon_env.scenario import load_scenario
 
 from .heat_eval import heat_cost
 from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
-from .run_support import process_state, save_model
+from .run_support import process_state, save_curve, save_model
 from .set_policy import set_policy_kwargs
 from .tokens import TokenLayout, sort_tokens_by_heat
 
@@ -84,13 +84,7 @@ def family_curve(log: dict[str, Any], path: str | Path,
     ax.set_ylabel(f"∫ξᵀHξ dt per {log.get('duration') or 150:g} s episode")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    try:
-        with replacing(path) as tmp:
-            fig.savefig(tmp, dpi=120)
-    finally:
-        plt.close(fig)
-    return Path(path)
+    return save_curve(fig, path)
 
 
 def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts: list[int],

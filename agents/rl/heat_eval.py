@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from heatmon_env.atomic import replacing, write_text
+from heatmon_env.atomic import write_text
 from heatmon_env.scenario import Scenario
 
 from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
-from .run_support import save_model
+from .run_support import save_curve, save_model
 
 __all__ = ["HeatEvalLog", "heat_cost", "heat_cost_curve", "heat_eval_callback"]
 
@@ -169,10 +169,4 @@ def heat_cost_curve(log: HeatEvalLog, action_hold: int, path: str | Path) -> Pat
     ax.set_ylabel("∫ξᵀHξ dt per episode (deterministic)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    try:
-        with replacing(path) as tmp:
-            fig.savefig(tmp, dpi=120)
-    finally:
-        plt.close(fig)
-    return Path(path)
+    return save_curve(fig, path)

@@ -132,3 +132,17 @@ def process_state(torch_threads: int) -> Iterator[None]:
         random.setstate(states[0])
         np.random.set_state(states[1])
         torch.set_rng_state(states[2])
+
+
+def save_curve(fig: Any, path: str | Path) -> Path:
+    """Write a training curve's figure to ``path`` atomically (tight layout, 120 dpi) and
+    close it, so a long training keeps no figure open."""
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.tight_layout()
+        with replacing(path) as tmp:
+            fig.savefig(tmp, dpi=120)
+    finally:
+        plt.close(fig)
+    return Path(path)
