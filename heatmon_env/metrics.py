@@ -190,32 +190,29 @@ def _path_length(d: F, order: list[int]) -> float:
 
 
 def _held_karp(d: F) -> tuple[float, list[int]]:
-    """Exact shortest Hamiltonian path (free start and end) by dynamic programming."""
+    """Exact shortest Hamiltonian path (free start and end) by dynamic programming.
+
+    The subsets are taken one size at a time, all of a size in one array operation:
+    ``cost[S, e] = min_p cost[S - e, p] + d[p, e]``, the first minimising ``p`` the parent,
+    the same sums and the same choices as one subset at a time (the path included).
+    """
     m = d.shape[0]
     full = 1 << m
     cost = np.full((full, m), np.inf)
     parent = np.full((full, m), -1, dtype=np.int64)
-    for i in range(m):
-        cost[1 << i, i] = 0.0
-    # process subsets by increasing size so predecessors are final
-    masks = sorted(range(1, full), key=int.bit_count)
-    bits = np.array([1 << i for i in range(m)])
-    for s in masks:
-        row = cost[s]
-        ends = np.flatnonzero(np.isfinite(row))
-        if ends.size == 0:
-            continue
-        free = np.flatnonzero((s & bits) == 0)
-        if free.size == 0:
-            continue
-        # candidate cost of extending the path ending at e with next node f
-        cand = row[ends][:, None] + d[np.ix_(ends, free)]  # (E, F)
-        best = np.argmin(cand, axis=0)
-        bestc = cand[best, np.arange(free.size)]
-        nxt = s | bits[free]
-        better = bestc < cost[nxt, free]
-        cost[nxt[better], free[better]] = bestc[better]
-        parent[nxt[better], free[better]] = ends[best[better]]
+    bits = 1 << np.arange(m)
+    cost[bits, np.arange(m)] = 0.0
+    masks = np.arange(full)
+    size = sum((masks >> i) & 1 for i in range(m))  # subset sizes
+    for k in range(2, m + 1):
+        s = masks[size == k]  # (S,)
+        prev = s[:, None] & ~bits[None, :]  # (S, E): S without its end e
+        cand = cost[prev] + d.T[None, :, :]  # (S, E, P): cost[S - e, p] + d[p, e]
+        best = np.argmin(cand, axis=2)  # the first p of least cost
+        cbest = np.take_along_axis(cand, best[..., None], axis=2)[..., 0]
+        member = (s[:, None] & bits[None, :]) != 0
+        cost[s] = np.where(member, cbest, np.inf)
+        parent[s] = np.where(member, best, -1)
     last = int(np.argmin(cost[full - 1]))
     length = float(cost[full - 1, last])
     order = [last]

@@ -200,3 +200,43 @@ def test_smoothness_is_total_variation_per_time():
 def test_smoothness_single_sample():
     m = compute_metrics(np.array([0.0]), np.zeros((1, 1, 2)), np.ones((1, 1, 2)), POIS, 0.4)
     assert m.A == 0.0
+
+
+def _held_karp_one_subset_at_a_time(d):
+    """The Held-Karp recursion pushed from one subset at a time (the reference)."""
+    m = d.shape[0]
+    full = 1 << m
+    cost = np.full((full, m), np.inf)
+    parent = np.full((full, m), -1, dtype=np.int64)
+    for i in range(m):
+        cost[1 << i, i] = 0.0
+    bits = np.array([1 << i for i in range(m)])
+    for s in sorted(range(1, full), key=int.bit_count):
+        ends = np.flatnonzero(np.isfinite(cost[s]))
+        free = np.flatnonzero((s & bits) == 0)
+        if ends.size == 0 or free.size == 0:
+            continue
+        cand = cost[s][ends][:, None] + d[np.ix_(ends, free)]
+        best = np.argmin(cand, axis=0)
+        bestc = cand[best, np.arange(free.size)]
+        nxt = s | bits[free]
+        better = bestc < cost[nxt, free]
+        cost[nxt[better], free[better]] = bestc[better]
+        parent[nxt[better], free[better]] = ends[best[better]]
+    last = int(np.argmin(cost[full - 1]))
+    order, s = [last], full - 1
+    while parent[s, order[-1]] >= 0:
+        p = int(parent[s, order[-1]])
+        s &= ~(1 << order[-1])
+        order.append(p)
+    return float(cost[full - 1, last]), order[::-1]
+
+
+@pytest.mark.parametrize("m", [2, 3, 5, 9, 10])
+def test_shortest_open_path_equals_the_subset_recursion(m):
+    """The size-at-a-time Held-Karp gives the one-subset-at-a-time recursion's length bit
+    for bit and its path, also where ties decide it (POIs on a unit grid)."""
+    rng = np.random.default_rng(100 + m)
+    for q in (rng.uniform(1, 5, (m, 2)), rng.integers(0, 3, (m, 2)).astype(float)):
+        d = np.linalg.norm(q[:, None] - q[None], axis=-1)
+        assert shortest_open_path(q) == _held_karp_one_subset_at_a_time(d)
