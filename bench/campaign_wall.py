@@ -18,6 +18,13 @@ Usage::
     .venv/bin/python bench/campaign_wall.py                          # the full design, 2 workers
     .venv/bin/python bench/campaign_wall.py --fraction 0.034         # 1 replicate per cell
     .venv/bin/python bench/campaign_wall.py --fraction 0.034 --duration 30   # shorter runs
+    .venv/bin/python bench/campaign_wall.py --workers 1 --batch 30 \
+        --compare docs/results/sec7_campaign          # the rows and verdicts against a store
+
+``--compare DIR`` checks the campaign's store against the one in ``DIR`` run for run: every
+column but the times, the place, the task hash and the timing statistics must be equal
+(each differing column is listed with its largest difference), and ``heatmon analyze`` of
+the new store must give the claims table of ``DIR`` (the verdicts and the campaign text).
 """
 
 from __future__ import annotations
@@ -27,12 +34,13 @@ import json
 import os
 import resource
 import shutil
+import sqlite3
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from heatmon.campaign import load_design, load_results, run_campaign
+from heatmon.campaign import analyze, load_design, load_results, run_campaign
 from heatmon.campaign.runner import DEFAULT_BATCH
 
 
@@ -40,6 +48,59 @@ def _cpu() -> float:
     """CPU seconds of this process and of its finished children (the worker processes)."""
     own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+#: Columns that differ between two runs of the same task: times, place, hashes.
+UNCOMPARED = {"task_hash", "solve_time_mean", "solve_time_median", "solve_time_max",
+              "sim_wall_time", "wall_time", "cpu_time", "host", "pid", "finished_at"}
+
+
+def _rows(folder: Path) -> dict[str, dict]:
+    con = sqlite3.connect(f"file:{folder / 'results.sqlite'}?mode=ro", uri=True)
+    try:
+        con.row_factory = sqlite3.Row
+        return {r["run_id"]: dict(r) for r in con.execute("SELECT * FROM runs")}
+    finally:
+        con.close()
+
+
+def _stats(text: str | None) -> dict:
+    return {k: v for k, v in json.loads(text or "{}").items() if "time" not in k}
+
+
+def compare_stores(new: Path, ref: Path) -> dict:
+    """Run-for-run comparison of two stores and of their claims tables (module docstring)."""
+    a, b = _rows(new), _rows(ref)
+    diff: dict[str, dict] = {}
+    for run_id in sorted(set(a) & set(b)):
+        for col, ref_val in b[run_id].items():
+            val = a[run_id].get(col)
+            if col in UNCOMPARED or val == ref_val:
+                continue
+            keys = None
+            if col == "stats_json":  # which statistics differ (the times aside)
+                sa, sb = _stats(val), _stats(ref_val)
+                keys = sorted(k for k in set(sa) | set(sb) if sa.get(k) != sb.get(k))
+                if not keys:
+                    continue
+            d = diff.setdefault(col, {"runs": 0, "max_abs": 0.0})
+            d["runs"] += 1
+            if keys is not None:
+                d["keys"] = sorted(set(d.get("keys", [])) | set(keys))
+            if isinstance(val, (int, float)) and isinstance(ref_val, (int, float)):
+                d["max_abs"] = max(d["max_abs"], abs(float(val) - float(ref_val)))
+            else:
+                d["max_abs"] = None
+    claims = {}
+    for folder, key in ((new, "new"), (ref, "ref")):
+        path = folder / "claims.csv"
+        claims[key] = path.read_text().splitlines() if path.exists() else None
+    compared = len(set(a) & set(b))
+    return {"runs_compared": compared, "runs_only_new": len(set(a) - set(b)),
+            "runs_only_ref": len(set(b) - set(a)), "columns_compared": len(
+                [c for c in next(iter(b.values()), {}) if c not in UNCOMPARED]),
+            "differing_columns": diff,
+            "claims_identical": claims["new"] is not None and claims["new"] == claims["ref"]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     ap.add_argument("--batch", type=int, default=DEFAULT_BATCH,
                     help="runs per batched env (1: each run by itself; default %(default)s)")
+    ap.add_argument("--compare", default=None, metavar="DIR",
+                    help="check the rows and the claims table against the campaign in DIR")
     args = ap.parse_args(argv)
     if not 0 < args.fraction <= 1:
         ap.error(f"--fraction: must be in (0, 1], got {args.fraction}")
@@ -106,6 +169,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"extrapolated full campaign ({full.n_runs} runs, {args.workers} workers):"
               f" {res['full_wall_s_by_rate'] / 60:.1f} min by rate,"
               f" {by_cost / 60:.1f} min by per-cell cost")
+    if args.compare:  # after the timing: the report is not part of the campaign's CPU
+        analyze(out, figures=False)
+        res["compare"] = cmp = compare_stores(out, Path(args.compare))
+        print(f"against {args.compare}: {cmp['runs_compared']} runs compared, columns"
+              f" differing: {cmp['differing_columns'] or 'none'}; claims table"
+              f" {'identical' if cmp['claims_identical'] else 'DIFFERENT'}")
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1))
     if not args.out and not args.keep:

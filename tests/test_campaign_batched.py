@@ -9,6 +9,7 @@ import pytest
 
 import heatmon.campaign as cp
 from heatmon.campaign.batched import batch_key, group_tasks, run_batch
+from heatmon.campaign.runner import DEFAULT_BATCH
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -53,6 +54,16 @@ def test_batched_rows_equal_per_run_rows():
         assert many.cpu_time > 0 and many.wall_time > 0
 
 
+def test_the_default_batch_holds_every_replicate_of_a_cell():
+    """The packaged Sec. VII design: one group per controller and M, its 30 runs."""
+    tasks = cp.build_tasks(cp.load_design("campaign"))
+    groups = group_tasks(tasks, DEFAULT_BATCH)
+    assert len(tasks) == 180 and [len(g) for g in groups] == [30] * 6
+    assert sorted({(g[0].controller, g[0].M) for g in groups}) == [
+        (c, m) for c in ("nmpc", "ptf") for m in (5, 7, 9)]
+    assert all({(t.controller, t.M) for t in g} == {(g[0].controller, g[0].M)} for g in groups)
+
+
 def test_tasks_the_batch_cannot_take_run_alone(tmp_path):
     design = _design(controllers=["ptf", {"name": "esc", "policy": "ptf",
                                           "kwargs": {"deadlock": True}}], M=[3])
@@ -68,22 +79,28 @@ def test_tasks_the_batch_cannot_take_run_alone(tmp_path):
 
 
 def test_campaign_batched_store_equals_per_run_store(tmp_path):
-    design = _design(controllers=["ptf", {"name": "hover", "policy": "hover"}], M=[3, 4],
-                     replicates=3, duration=1.5)
+    # the campaign's controllers (the NMPC and a tuned PTF) and hover; every replicate of a
+    # cell in one env (the default batch holds a cell's 30)
+    design = _design(M=[3, 4], replicates=3, duration=1.5)
     one = cp.run_campaign(design, tmp_path / "one", workers=0, progress=False,
                           analyze_at_end=False, batch=1)
     many = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
                            analyze_at_end=False, batch=3)
-    assert one["complete"] and many["complete"] and many["done"] == one["done"] == 12
+    assert one["complete"] and many["complete"] and many["done"] == one["done"] == 18
     a = cp.load_results(tmp_path / "one").set_index("run_id").sort_index()
     b = cp.load_results(tmp_path / "many").set_index("run_id").sort_index()
     assert list(a.index) == list(b.index)
     np.testing.assert_allclose(b[list(cp.METRICS)].to_numpy(float),
                                a[list(cp.METRICS)].to_numpy(float), rtol=1e-9, atol=1e-9)
+    for col in EQUAL:  # counts and safety columns too; NULL where the per-run row has NULL
+        assert (b[col].isna() == a[col].isna()).all(), col
+        np.testing.assert_allclose(b[col].dropna().to_numpy(float),
+                                   a[col].dropna().to_numpy(float), rtol=1e-9, atol=1e-9,
+                                   err_msg=col)
     # a rerun finds every run stored: nothing to do
     again = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
                             analyze_at_end=False, batch=3)
-    assert again["skipped"] == 12 and again["done"] == 0
+    assert again["skipped"] == 18 and again["done"] == 0
 
 
 def test_a_copy_whose_robot_stalls_is_run_by_itself():

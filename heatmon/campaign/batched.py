@@ -182,9 +182,10 @@ def _simulate(tasks: list[CampaignTask]) -> tuple[list[_CopyTrajectory | None], 
         inter[k + 1], qpf[k + 1] = res["interventions"], res["qp_failures"]
         for kd in kinds:
             viol[kd][k + 1], mind[kd][k + 1] = res["violations"][kd], res["min_distance"][kd]
-        bad |= ~(np.isfinite(w.xi).all(axis=1) & np.isfinite(res["cost"])
-                 & np.isfinite(sc.reward_scale * res["cost"])
-                 & np.isfinite(w.p).all(axis=(1, 2)))
+        bad |= ~np.isfinite(w.xi).all(axis=1)  # the heats are not recorded
+    # the recorded positions, costs and rewards checked once (as after every step)
+    bad |= ~(np.isfinite(cost).all(axis=0) & np.isfinite(sc.reward_scale * cost).all(axis=0)
+             & np.isfinite(P).all(axis=(0, 2, 3)))
     wall = time.perf_counter() - t0
     out: list[_CopyTrajectory | None] = []
     for e in range(B):

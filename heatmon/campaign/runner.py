@@ -28,8 +28,9 @@ __all__ = ["CampaignSummary", "prepare_out", "run_campaign", "run_one"]
 log = logging.getLogger(__name__)
 
 #: Runs of one controller and M run together as the copies of one batched env, at most this
-#: many (:mod:`heatmon.campaign.batched`).
-DEFAULT_BATCH = 10
+#: many (:mod:`heatmon.campaign.batched`): the Sec. VII design's 30 replicates of a cell in
+#: one env (per period the Python of the policy and the env is paid once for all copies).
+DEFAULT_BATCH = 30
 
 
 def prepare_out(out: str | Path, design: CampaignDesign, tasks: list[CampaignTask],
