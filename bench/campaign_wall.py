@@ -56,7 +56,8 @@ UNCOMPARED = {"task_hash", "solve_time_mean", "solve_time_median", "solve_time_m
 
 
 def _rows(folder: Path) -> dict[str, dict]:
-    con = sqlite3.connect(f"file:{folder / 'results.sqlite'}?mode=ro", uri=True)
+    # immutable: a reader that writes nothing beside the store (no -wal, no -shm file)
+    con = sqlite3.connect(f"file:{folder / 'results.sqlite'}?mode=ro&immutable=1", uri=True)
     try:
         con.row_factory = sqlite3.Row
         return {r["run_id"]: dict(r) for r in con.execute("SELECT * FROM runs")}
