@@ -119,3 +119,34 @@ def test_a_copy_whose_robot_stalls_is_run_by_itself():
         assert row.T_o == pytest.approx(one.T_o, rel=1e-12)
         assert _stats_without_times(row) == _stats_without_times(one)
         assert row.stats["uav_0.deadlock_detections"] > 0  # the per-run policy's detector
+
+
+@pytest.mark.parametrize("what", ["p", "cost", "xi"])
+def test_a_copy_that_turns_non_finite_is_run_by_itself(monkeypatch, what):
+    """A copy whose positions, period cost or heats turn non-finite at one step is run
+    again by the per-run path (its row finite and the per-run one); the others stay."""
+    from heatmon_env.vector.batch import BatchWorld
+
+    design = _design(controllers=["ptf"], M=[3], replicates=2, duration=1.0)
+    tasks = cp.build_tasks(design)
+    step = BatchWorld.step
+
+    def poisoned(self, cp_):
+        res = step(self, cp_)
+        if int(self.steps[0]) == 5:  # copy 1, one step
+            if what == "p":
+                self.p[1, 0, 0] = np.nan
+            elif what == "cost":
+                res["cost"][1] = np.inf
+            else:
+                self.xi[1, 0] = np.nan
+        return res
+
+    monkeypatch.setattr(BatchWorld, "step", poisoned)
+    rows = run_batch(tasks)
+    monkeypatch.undo()
+    for row, task in zip(rows, tasks):
+        one = cp.run_one(task)
+        assert row.error is None and np.isfinite(row.V) and np.isfinite(row.cost)
+        assert row.cost == pytest.approx(one.cost, rel=1e-12)
+        assert row.T_o == pytest.approx(one.T_o, rel=1e-12)
