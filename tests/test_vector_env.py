@@ -15,6 +15,7 @@ from heatmon_env.scenario import ScenarioError, list_configs, load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
 from heatmon_env.vector.barriers import BatchBarriers
 from heatmon_env.vector.compiled_period import MappedPeriod
+from heatmon_env.vector.period_kernel import PeriodKernel
 from heatmon_env.world import World
 
 # communication other than the ideal ground station; POIs that come and go; batteries
@@ -122,13 +123,14 @@ def test_scalar_path_taken_and_counted(monkeypatch, backend):
     calls = {"n": 0}
     w = World(load_scenario("three_uav_kd1"))
     found_at = w.m + 1 + 6 * w.n + 2 * len(w.monitor.kinds)  # `found` of the period's output
-    orig_call = MappedPeriod.__call__
 
-    def flaky_call(self):
-        orig_call(self)
-        calls["n"] += 1
-        if calls["n"] % 3 == 0:
-            self.out[-1, found_at] = 0.0  # pretend the last copy needs OSQP
+    def flaky_call_of(orig_call):  # either compiled form of the period
+        def flaky_call(self):
+            orig_call(self)
+            calls["n"] += 1
+            if calls["n"] % 3 == 0:
+                self.out[-1, found_at] = 0.0  # pretend the last copy needs OSQP
+        return flaky_call
 
     def flaky(self, p, v, u_nom):
         u, found, solve, changed, h = orig(self, p, v, u_nom)
@@ -139,7 +141,8 @@ def test_scalar_path_taken_and_counted(monkeypatch, backend):
         return u, found, solve, changed, h
 
     monkeypatch.setattr(BatchBarriers, "filter", flaky)
-    monkeypatch.setattr(MappedPeriod, "__call__", flaky_call)
+    for cls in (MappedPeriod, PeriodKernel):
+        monkeypatch.setattr(cls, "__call__", flaky_call_of(cls.__call__))
     venv = _compare("three_uav_kd1", "bezier", steps=40, backend=backend)
     assert venv.world.backend == backend
     assert venv.world.scalar_periods > 0

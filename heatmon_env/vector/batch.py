@@ -11,8 +11,9 @@ of each physics step, the trapezoidal cost), written with the one-source definit
 
 Two backends run the batch path of a team of UAVs, with the same results: ``"compiled"``
 (the default when a C compiler is available) evaluates the world's fused period compiled
-to C over all copies in one call (:mod:`.compiled_period`); ``"numpy"`` the equations
-above on arrays. Without a compiler the batch falls back to numpy, logs it once and
+to C over all copies in one call (:mod:`.compiled_period`: by default the kernel of
+:mod:`.period_kernel`, vectors of copies; else the per-copy period mapped over them);
+``"numpy"`` the equations above on arrays. Without a compiler the batch falls back to numpy, logs it once and
 records why (:attr:`BatchWorld.fallback`).
 
 The scalar path: a copy the batch cannot take -- a team with UGVs (every period), or a
@@ -35,7 +36,8 @@ from ..robots import double_integrator, saturate, uav_tracking_law
 from ..scenario import Scenario, resolve_pois
 from ..world import World, reference_weights
 from .barriers import BatchBarriers
-from .compiled_period import MappedPeriod, compiled_period
+from .compiled_period import MappedPeriod, compiled_batch
+from .period_kernel import PeriodKernel
 
 BACKENDS = ("auto", "compiled", "numpy")
 
@@ -58,7 +60,11 @@ class BatchWorld:
         How the batch path runs: ``"auto"`` compiled when a C compiler is available, else
         numpy (logged, :attr:`fallback`); ``"compiled"`` raises without one.
     threads : int
-        Threads of the compiled backend's map over the copies (1: one after the other).
+        Threads of the compiled backend's map over the copies (1: one after the other;
+        more: the per-copy period mapped over threads, not the kernel).
+    kernel : bool
+        Compiled backend, one thread: the period kernel (:mod:`.period_kernel`); False:
+        the per-copy compiled period mapped over the copies.
 
     Attributes
     ----------
@@ -74,10 +80,12 @@ class BatchWorld:
         The backend in use: ``"compiled"``, ``"numpy"``, or ``"scalar"`` (teams with UGVs).
     fallback : str or None
         Why ``"auto"`` fell back to numpy (None when it did not).
+    compiled_form : str or None
+        ``"kernel"`` or ``"mapped"`` (the compiled backend's form), None otherwise.
     """
 
     def __init__(self, scenario: Scenario, n_copies: int, backend: str = "auto",
-                 threads: int = 1) -> None:
+                 threads: int = 1, kernel: bool = True) -> None:
         if n_copies < 1:
             raise ValueError(f"n_copies: must be >= 1, got {n_copies}")
         if backend not in BACKENDS:
@@ -124,12 +132,16 @@ class BatchWorld:
         #: counts the robot-steps solved in ``barriers.batch_solves``)
         self.compiled_solves = 0
         self.fallback: str | None = None
-        self._mapped: MappedPeriod | None = None
+        self._mapped: MappedPeriod | PeriodKernel | None = None
+        self.compiled_form: str | None = None
         self.backend = "scalar" if not self.batch_ok else "numpy"
         if self.batch_ok and backend != "numpy":
-            fn, why = compiled_period(self.scalar)
+            if threads < 1:
+                raise ValueError(f"threads: must be >= 1, got {threads}")
+            fn, why = compiled_batch(self.scalar, B, threads, kernel)
             if fn is not None:
-                self._mapped = MappedPeriod(fn, B, threads)
+                self._mapped = fn
+                self.compiled_form = "kernel" if isinstance(fn, PeriodKernel) else "mapped"
                 self.backend = "compiled"
             elif backend == "compiled":
                 raise RuntimeError(f"backend 'compiled': {why}")

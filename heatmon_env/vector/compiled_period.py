@@ -1,13 +1,18 @@
 """The world's fused control period compiled to C, over all copies.
 
-The compiled period itself is :mod:`heatmon_env.period_compiled` (the one the PettingZoo
-env's world runs too); :class:`MappedPeriod` maps it over the B copies (one call per period,
-copy ``e`` in column ``e``). Without a C compiler, or if compiling fails,
-:func:`compiled_period` returns the reason and the batch runs its numpy path
-(:class:`heatmon_env.vector.BatchWorld` logs it once and records it).
+Two compiled forms, the same period: :class:`heatmon_env.vector.period_kernel.PeriodKernel`
+(the default, one thread), generated from the same SX functions with the copies innermost
+(vectors of copies), and :class:`MappedPeriod`, the per-copy compiled period of
+:mod:`heatmon_env.period_compiled` (the one the PettingZoo env's world runs too) mapped
+over the B copies (one call per period, copy ``e`` in column ``e``; with threads). Without
+a C compiler, or if compiling fails, :func:`compiled_batch` returns the reason and the
+batch runs its numpy path (:class:`heatmon_env.vector.BatchWorld` logs it once and
+records it).
 """
 
 from __future__ import annotations
+
+import logging
 
 import casadi as ca
 
@@ -16,14 +21,33 @@ from ..compiled import compile_library, find_compiler
 from ..period_compiled import ConditionalFilter, period_function
 from ..robots import BufferedFunction
 from ..world import World
+from .period_kernel import PeriodKernel
 
-__all__ = ["ConditionalFilter", "MappedPeriod", "compiled_period", "period_function"]
+__all__ = ["ConditionalFilter", "MappedPeriod", "compiled_batch", "compiled_period",
+           "period_function"]
+
+log = logging.getLogger(__name__)
 
 
 def compiled_period(world: World, opt: str = "-O2") -> tuple[ca.Function | None, str | None]:
     """:func:`heatmon_env.period_compiled.compiled_period` (compiling when not cached)."""
     return period_compiled.compiled_period(world, opt, find_compiler=find_compiler,
                                            compile_library=compile_library)
+
+
+def compiled_batch(world: World, n_copies: int, threads: int = 1, kernel: bool = True,
+                   ) -> tuple[PeriodKernel | MappedPeriod | None, str | None]:
+    """The compiled period of a batch: the kernel (``kernel`` and one thread; when it
+    cannot be built, logged) or the mapped per-copy period; ``(None, reason)`` when
+    neither compiles."""
+    cc = find_compiler()
+    if kernel and threads == 1 and cc is not None:
+        try:
+            return PeriodKernel(world, n_copies, cc), None
+        except (RuntimeError, NotImplementedError) as err:
+            log.info("batched env: the per-copy compiled period (the kernel: %s)", err)
+    fn, why = compiled_period(world)
+    return (MappedPeriod(fn, n_copies, threads) if fn is not None else None), why
 
 
 class MappedPeriod:
