@@ -17,10 +17,12 @@ to C over all copies in one call (:mod:`.compiled_period`: by default the kernel
 records why (:attr:`BatchWorld.fallback`).
 
 The scalar path: a copy the batch cannot take -- a team with UGVs (every period), or a
-period in which some robot's QP part has no certified exact solution (OSQP decides, or the
-robot brakes) -- is advanced by one scalar :class:`World` loaded with that copy's state,
-exactly as the world itself falls back from its fused period; such periods are counted
-(:attr:`BatchWorld.scalar_periods`).
+period in which some robot's QP part has no certified exact solution and DAQP finds
+neither the part's nor the coupled QP's solution (:mod:`.coupled`: the compiled period's
+undecided copies are first redone step by step in the batch, their parts decided as the
+world decides them; counted in :attr:`BatchWorld.coupled_periods`) -- is advanced by one
+scalar :class:`World` loaded with that copy's state, exactly as the world itself falls
+back from its fused period; such periods are counted (:attr:`BatchWorld.scalar_periods`).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from ..robots import double_integrator, saturate, uav_tracking_law
 from ..scenario import Scenario, resolve_pois
 from ..world import World, reference_weights
 from .barriers import BatchBarriers
+from .coupled import CoupledFallback
 from .compiled_period import MappedPeriod, compiled_batch
 from .period_kernel import PeriodKernel
 
@@ -104,6 +107,7 @@ class BatchWorld:
         self.batch_ok = self.team.ugv.size == 0  # UGV plants: the scalar path
         self.barriers = (BatchBarriers(w.safety.table)
                          if self.batch_ok and self.use_safety else None)
+        self._coupled = CoupledFallback(w.safety) if self.barriers is not None else None
         W = reference_weights(self.n_sub, self.dt, self.horizon)
         self._W = np.stack(W, axis=1)  # (n_sub, 3, 4): weights of p, p_dot, p_ddot
         self._a_max = self.team.limits.a_max[:, None]  # (N, 1)
@@ -128,6 +132,9 @@ class BatchWorld:
         #: periods advanced by the scalar path (and by the batch path), since construction
         self.scalar_periods = 0
         self.batch_periods = 0
+        #: of the batch path's, periods the compiled period left undecided that the batch
+        #: redid step by step, deciding parts by DAQP (:mod:`.coupled`)
+        self.coupled_periods = 0
         #: physics steps of a copy in which the compiled backend solved a QP (the numpy one
         #: counts the robot-steps solved in ``barriers.batch_solves``)
         self.compiled_solves = 0
@@ -200,6 +207,8 @@ class BatchWorld:
                              f" got {cp.shape}")
         if self._mapped is not None:
             res, redo = self._period_compiled(cp)
+            if redo.size:  # step by step in the batch, the undecided parts by DAQP
+                redo = self._period(cp, redo, res)
         elif self.batch_ok:
             res, redo = self._period(cp)
         else:
@@ -217,30 +226,45 @@ class BatchWorld:
         self.interventions += res["interventions"]
         return res
 
-    def _empty(self) -> dict[str, object]:
+    def _empty(self, K: int | None = None) -> dict[str, object]:
         kinds = self.monitor.kinds
-        return {"cost": np.zeros(self.B), "interventions": np.zeros((self.B, self.n), int),
-                "min_distance": {kd: np.full(self.B, np.inf) for kd in kinds},
-                "violations": {kd: np.zeros(self.B, int) for kd in kinds},
-                "qp_failures": np.zeros(self.B, int)}
+        K = self.B if K is None else K
+        return {"cost": np.zeros(K), "interventions": np.zeros((K, self.n), int),
+                "min_distance": {kd: np.full(K, np.inf) for kd in kinds},
+                "violations": {kd: np.zeros(K, int) for kd in kinds},
+                "qp_failures": np.zeros(K, int)}
 
-    def _period(self, cp: F) -> tuple[dict[str, object], NDArray[np.int64]]:
-        """The batch path (UAV teams); the copies it could not decide come back in ``redo``."""
+    def _period(self, cp: F, idx: NDArray[np.int64] | None = None,
+                out: dict[str, object] | None = None,
+                ) -> tuple[dict[str, object], NDArray[np.int64]] | NDArray[np.int64]:
+        """The batch path (UAV teams); the copies it could not decide come back in ``redo``.
+
+        Given ``idx`` (copies) and ``out`` (the period's results, B copies), only those
+        copies are advanced, their parts without a certified exact solution decided by
+        :class:`.coupled.CoupledFallback`, their results written into ``out``; returns the
+        copies still undecided.
+        """
         team, n_sub, dt = self.team, self.n_sub, self.dt
-        p, v = self.p.copy(), self.v.copy()
-        pos = np.empty((2 * n_sub + 1, self.B, self.n, 2))
-        ends = np.empty((n_sub, self.B, self.n, 3))
+        sub = idx is not None
+        sel = idx if sub else slice(None)
+        p, v = self.p[sel].copy(), self.v[sel].copy()
+        K = p.shape[0]
+        pos = np.empty((2 * n_sub + 1, K, self.n, 2))
+        ends = np.empty((n_sub, K, self.n, 3))
         pos[0] = p[..., :2]
-        found = np.ones(self.B, bool)
-        res = self._empty()
-        # (1): p^d, p_dot^d, p_ddot^d of every physics step, (n_sub, 3, B, N, 3)
-        refs = np.moveaxis(np.matmul(self._W.reshape(-1, 4), cp), 2, 0).reshape(
-            n_sub, 3, self.B, self.n, 3)
+        found = np.ones(K, bool)
+        res = self._empty(K)
+        # (1): p^d, p_dot^d, p_ddot^d of every physics step, (n_sub, 3, K, N, 3)
+        refs = np.moveaxis(np.matmul(self._W.reshape(-1, 4), cp[sel]), 2, 0).reshape(
+            n_sub, 3, K, self.n, 3)
         for k in range(n_sub):
             ref = refs[k]
             u = uav_tracking_law(p, v, ref[0], ref[1], ref[2], team.K1, team.K2)  # (27)
             if self.barriers is not None:  # (22)-(25)
+                u_nom = u
                 u, ok, _, changed, _ = self.barriers.filter(p, v, u)
+                if sub and not ok.all():
+                    ok = self._decide(ok, u_nom, u, changed)
                 found &= ok
                 res["interventions"] += changed
             u = saturate(u, self._a_max)  # (25)
@@ -248,14 +272,37 @@ class BatchWorld:
             pos[2 * k + 1] = mid[..., :2]
             pos[2 * k + 2] = p[..., :2]
             ends[k] = p
-        for kd, d in self.monitor.measure(ends).items():  # (n_sub, B, elements)
+        for kd, d in self.monitor.measure(ends).items():  # (n_sub, K, elements)
             res["min_distance"][kd] = d.min(axis=(0, 2))
             res["violations"][kd] = np.count_nonzero(self.monitor.violated(kd, d), axis=(0, 2))
-        xi, cost = self._heats(self.xi, pos)
-        # the copies left to the scalar path keep their state before the period
-        self.p[found], self.v[found], self.xi[found] = p[found], v[found], xi[found]
+        xi, cost = self._heats(self.xi[sel], pos, sel)
         res["cost"] = cost
-        return res, np.flatnonzero(~found)
+        if not sub:
+            # the copies left to the scalar path keep their state before the period
+            self.p[found], self.v[found], self.xi[found] = p[found], v[found], xi[found]
+            return res, np.flatnonzero(~found)
+        done = idx[found]
+        self.p[done], self.v[done], self.xi[done] = p[found], v[found], xi[found]
+        self.coupled_periods += done.size
+        out["cost"][done] = cost[found]
+        out["interventions"][done] = res["interventions"][found]
+        for kd in self.monitor.kinds:
+            out["min_distance"][kd][done] = res["min_distance"][kd][found]
+            out["violations"][kd][done] = res["violations"][kd][found]
+        return idx[~found]
+
+    def _decide(self, ok: NDArray[np.bool_], u_nom: F, u: F, changed: NDArray[np.int64],
+                ) -> NDArray[np.bool_]:
+        """The parts :meth:`BatchBarriers.filter` left undecided, by DAQP (in place)."""
+        ok = ok.copy()
+        A, b = self.barriers.last_rows
+        copies, robots = self.barriers.unsolved
+        R = self.barriers._rob
+        for c in np.unique(copies):
+            if self._coupled.decide(A[c], b[c], u_nom[c], u[c], robots[copies == c]):
+                ok[c] = True
+                changed[c, R] = np.abs(u[c, R] - u_nom[c, R]).max(axis=1) > 1e-6
+        return ok
 
     def _period_compiled(self, cp: F) -> tuple[dict[str, object], NDArray[np.int64]]:
         """The batch path by the compiled period, all copies in one call."""
@@ -287,15 +334,16 @@ class BatchWorld:
         self.v[found] = out[found, m + 1 + 3 * n:m + 1 + 6 * n].reshape(-1, n, 3)
         return res, np.flatnonzero(~found)
 
-    def _heats(self, xi: F, pos: F) -> tuple[F, F]:
+    def _heats(self, xi: F, pos: F, sel: slice | NDArray[np.int64] = slice(None),
+               ) -> tuple[F, F]:
         """RK4 of the heats over the period at ``dt`` (stage positions: start, middle, end of
         each physics step), and the trapezoidal integral of ``xi^T H xi``.
 
         The geometry of (5)-(6) at every instant is computed once (distances, the rise
         term); each RK4 stage adds the heat-dependent spread (36) and decrement (6).
         """
-        g = self.gains  # (B, 6, M): k_r, k_d, k_sigma, sigma_min, sigma_max, l_max
-        diff = self.poi_xy[None, :, :, None, :] - pos[:, :, None, :, :]  # (T, B, M, N, 2)
+        g = self.gains[sel]  # (B, 6, M): k_r, k_d, k_sigma, sigma_min, sigma_max, l_max
+        diff = self.poi_xy[sel][None, :, :, None, :] - pos[:, :, None, :, :]  # (T, B, M, N, 2)
         l = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)  # l_ij
         l_bar = l.min(axis=-1)  # nearest robot
         rise = heat_rise(l_bar, g[:, 0], g[:, 5])  # (5), (T, B, M)
@@ -309,7 +357,7 @@ class BatchWorld:
 
         hw = self.h_weights
         c_prev = np.sum(hw * xi**2, axis=-1)
-        cost = np.zeros(self.B)
+        cost = np.zeros(xi.shape[0])
         for k in range(self.n_sub):
             stages = (rate_at(2 * k), rate_at(2 * k + 1), rate_at(2 * k + 2))
             xi = rk4_step(lambda x, s: stages[s](x), xi, self.dt)

@@ -1,0 +1,126 @@
+"""The safety QP's fallback inside the batch: the parts the exact solution leaves undecided.
+
+:meth:`heatmon_env.safety.SafetyFilter.filter_rows` decides a robot part without a
+certified exact solution by OSQP: the part's own QP (the robot's rows and box), and when
+that is infeasible the coupled QP of the whole team (every split pair of collision rows
+summed back into its barrier's row, :meth:`BarrierRows.coupling`), whose solution then
+replaces every robot's. :class:`CoupledFallback` solves the same QPs, the same way, with
+DAQP (an exact active-set solver shipped in the CasADi wheel, ``casadi.conic(...,
+"daqp")``) on the batch's rows of one physics step, so such a copy stays in the batch. Its
+solutions agree with OSQP's polished ones to rounding (``tests/test_vector_coupled.py``).
+A copy whose coupled QP is infeasible too is left to the scalar world (least violation,
+braking), counted there.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from ..safety import SafetyFilter
+
+__all__ = ["CoupledFallback"]
+
+F = NDArray[np.float64]
+ROW_TOL = 1e-6  #: a DAQP solution counts when it violates no row by more than this
+
+
+class CoupledFallback:
+    """Part and coupled QPs of one copy's physics step, by DAQP.
+
+    Parameters
+    ----------
+    sf : SafetyFilter
+        The scalar world's filter (a UAV team): its row table, pair coupling and whether
+        the coupled fallback is on (``coupled_fallback``).
+    """
+
+    def __init__(self, sf: SafetyFilter) -> None:
+        t = sf.table
+        self.enabled = bool(sf.coupled_fallback)
+        self.robots = [int(j) for j in sf.robots]
+        self.n_cbf, self.n_var = t.n_cbf, sf.n_var
+        self.box = np.asarray(t.box, float)
+        self._row_robot = np.array([int(j) for _, j, _ in t.rows], int)
+        start = {j: t.variables(j).start for j in self.robots}
+        self._cols = np.array([[start[j] + c for c in range(3)] for j in self._row_robot],
+                              int).reshape(-1, 3)
+        self._merge = np.asarray(sf._merge, float)
+        self._solvers: dict[tuple[int, int], ca.Function] = {}
+        #: parts and coupled QPs solved, and how many were infeasible
+        self.part_solves = self.coupled_solves = self.infeasible = 0
+
+    def _qp(self, n_rows: int, n_var: int) -> ca.Function:
+        key = (n_rows, n_var)
+        if key not in self._solvers:
+            h = ca.Sparsity.dense(n_var, n_var)
+            a = ca.Sparsity.dense(n_rows, n_var)
+            self._solvers[key] = ca.conic("heatmon_fallback", "daqp", {"h": h, "a": a},
+                                          {"error_on_fail": False})
+        return self._solvers[key]
+
+    def _solve(self, a: F, b: F, x_nom: F, box: F) -> F | None:
+        """``min ||x - x_nom||^2  s.t.  a x <= b, |x| <= box``; None when infeasible."""
+        b = np.where(np.isfinite(b), b, 1e30)  # rows not in play: never binding
+        keep = b < np.abs(a) @ box  # rows that cannot bind inside the box change nothing
+        a, b = a[keep], b[keep]
+        if not keep.any():
+            return np.minimum(np.maximum(x_nom, -box), box)
+        f = self._qp(a.shape[0], a.shape[1])
+        r = f(h=2 * np.eye(a.shape[1]), g=-2 * x_nom, a=a, lba=-np.inf, uba=b,
+              lbx=-box, ubx=box)
+        x = np.asarray(r["x"], float).ravel()
+        if not f.stats()["success"] or not (a @ x - b <= ROW_TOL).all():
+            self.infeasible += 1
+            return None
+        return x
+
+    def decide(self, A: F, b: F, u_nom: F, u: F, robots: NDArray[np.int64]) -> bool:
+        """Decide one copy's undecided parts in place, as ``filter_rows`` does.
+
+        Parameters
+        ----------
+        A, b : ndarray, shapes (n_cbf + k, 3), (n_cbf + k,)
+            The copy's rows (:meth:`BatchBarriers.rows`: own-robot coefficients).
+        u_nom : ndarray, shape (N, 3)
+            Nominal inputs.
+        u : ndarray, shape (N, 3)
+            The filtered inputs so far; the decided parts are written into it.
+        robots : ndarray of int
+            Robots whose parts have no certified exact solution.
+
+        Returns
+        -------
+        bool
+            False when the coupled QP is infeasible too (or off): the scalar world decides.
+        """
+        nc = self.n_cbf
+        A, b = A[:nc], b[:nc]
+        parts = {}
+        for j in robots:
+            rows = self._row_robot == j
+            sl = slice(self._cols[rows][0, 0], self._cols[rows][0, 0] + 3) if rows.any() \
+                else None
+            self.part_solves += 1
+            x = self._solve(A[rows], b[rows], u_nom[j], self.box[sl]) if sl else None
+            if x is None:
+                break
+            parts[int(j)] = x
+        else:
+            for j, x in parts.items():
+                u[j] = x
+            return True
+        if not self.enabled:
+            return False
+        a_full = np.zeros((nc, self.n_var))
+        a_full[np.arange(nc)[:, None], self._cols] = A
+        x_nom = np.concatenate([u_nom[j] for j in self.robots])
+        self.coupled_solves += 1
+        x = self._solve(self._merge @ a_full, self._merge @ np.where(np.isfinite(b), b, 1e30),
+                        x_nom, self.box)
+        if x is None:
+            return False
+        for e, j in enumerate(self.robots):
+            u[j] = x[3 * e:3 * e + 3]
+        return True
