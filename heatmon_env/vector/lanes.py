@@ -198,9 +198,10 @@ class Library:
 
 
 def build(name: str, body: Callable[[int], list[str]], signature: str, call: str,
-          n_args: int, compiler: str) -> Library:
+          n_args: int, compiler: str, simd: bool | None = None) -> Library:
     """Compile (or load from the cache) the kernel ``body`` (:func:`source`) and load it:
-    with libmvec first, else with the scalar math functions.
+    with libmvec first, else with the scalar math functions (``simd`` True / False: only
+    that one).
 
     Raises
     ------
@@ -208,13 +209,13 @@ def build(name: str, body: Callable[[int], list[str]], signature: str, call: str
         Neither library could be built and loaded.
     """
     errors = []
-    for simd in (True, False):
+    for vec in ((True, False) if simd is None else (simd,)):
         try:
-            src = source(body, signature, call, simd)
+            src = source(body, signature, call, vec)
             lib = compiled.compile_library(name, {f"{name}.c": src}, FLAGS,
                                            compiled.cache_root() / "vector", compiler)
-            return Library(lib, simd, n_args)
+            return Library(lib, vec, n_args)
         except (OSError, RuntimeError) as err:  # libmvec missing: the scalar exp
             errors.append(str(err))
-            log.info("kernel %s (simd=%s): %s", name, simd, err)
+            log.info("kernel %s (simd=%s): %s", name, vec, err)
     raise RuntimeError(f"kernel {name}: " + "; ".join(errors))

@@ -108,6 +108,9 @@ class PeriodKernel:
         B.
     compiler : str
         The C compiler (:func:`heatmon_env.compiled.find_compiler`).
+    simd : bool, optional
+        True / False: with libmvec's vector ``exp``/``tanh`` / the scalar ones lane by lane
+        (the per-copy period to the last bit); None: the vector ones where they link.
 
     Attributes
     ----------
@@ -126,10 +129,10 @@ class PeriodKernel:
         The kernel could not be generated, built or loaded.
     """
 
-    def __init__(self, world, n_copies: int, compiler: str) -> None:
-        self._spec = (world, n_copies, compiler)
+    def __init__(self, world, n_copies: int, compiler: str, simd: bool | None = None) -> None:
+        self._spec = (world, n_copies, compiler, simd)
         body, lay = period_kernel_body(world)
-        self.library = lanes.build("period_kernel", body, SIGNATURE, CALL, 4, compiler)
+        self.library = lanes.build("period_kernel", body, SIGNATURE, CALL, 4, compiler, simd)
         m, n, B = world.m, world.n, int(n_copies)
         self.m, self.n, self.B = m, n, B
         self._nx, self._acc, self._W = lay["nx"], lay["acc"], lay["W"]
