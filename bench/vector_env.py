@@ -18,8 +18,11 @@ time counts both threads). Writes ``--out`` (default ``runs/bench/vector_env.jso
 ``bench/results/`` holds the reference figures, rewritten only with
 ``--out bench/results/vector_env.json``);
 ``--profile`` adds what bounds the default backend at the largest B of ``three_uav_kd1``:
-cProfile's top entries, and the CPU time per copy-step of the compiled period against the
-heats' RK4 alone (the world's heat integrator compiled the same way).
+cProfile's top entries, and the CPU time per copy-step of the compiled period (the kernel
+of vectors of copies, ``heatmon_env.vector.period_kernel``, with one thread) against the
+heats' RK4 alone (the world's per-copy heat integrator compiled and mapped over the
+copies). A scenario the batched env refuses is listed with its reason. ``compiled x2``
+maps the per-copy compiled period over 2 threads (the kernel runs one thread).
 """
 
 from __future__ import annotations
@@ -101,6 +104,10 @@ def _run(env, seconds: float, clock: dict) -> None:
 def measure(config: str, n_copies: int, seconds: float, rounds: int) -> list[dict]:
     """One row per backend: env-steps/s by wall and CPU time, the PettingZoo env's of the
     same rounds, ratios, scalar-path periods."""
+    try:
+        BatchHeatMonitoringEnv(config, 1, backend="numpy")
+    except ValueError as err:  # a scenario the batched env refuses, with its reason
+        return [{"config": config, "B": n_copies, "refused": str(err)}]
     envs = {"pettingzoo": _PettingZoo(config),
             "pettingzoo_structured": _PettingZoo(config, info_mode="structured")}
     for backend, threads in BACKENDS:
@@ -127,7 +134,9 @@ def measure(config: str, n_copies: int, seconds: float, rounds: int) -> list[dic
                      "ratio": wall / pz_wall, "ratio_cpu": cpu / pz_cpu,
                      "pettingzoo_structured_env_steps_per_s": pzs_wall,
                      "ratio_structured": wall / pzs_wall,
+                     "compiled_form": w.compiled_form,
                      "scalar_periods": w.scalar_periods,
+                     "coupled_periods": w.coupled_periods,
                      "periods": w.scalar_periods + w.batch_periods})
     return rows
 
@@ -179,6 +188,10 @@ def profile_batch(config: str, n_copies: int, seconds: float, top: int = 15) -> 
             share[name] = share.get(name, 0.0) + cum / total
     out = {"backend": env.env.world.backend, "cprofile": text, "cumulative_share": share}
     w = env.env.world
+    out["compiled_form"] = w.compiled_form
+    if w.compiled_form == "kernel":
+        out["kernel_isa"] = w._mapped.library.isa
+        out["kernel_vector_math"] = w._mapped.library.simd
     if w.backend == "compiled":
         c0 = time.process_time()
         for _ in range(5):
@@ -222,6 +235,9 @@ def main(argv: list[str] | None = None) -> None:
         for b in args.copies:
             for r in measure(cfg, b, args.seconds, args.rounds):
                 rows.append(r)
+                if "refused" in r:
+                    print(f"{cfg:<18} {b:>5} refused: {r['refused']}", flush=True)
+                    continue
                 print(f"{cfg:<18} {b:>5} {r['backend'] + ' x' + str(r['threads']):<11}"
                       f" {r['env_steps_per_s']:>12.0f} {r['pettingzoo_env_steps_per_s']:>11.0f}"
                       f" {r['ratio']:>7.1f} {r['ratio_cpu']:>9.1f}"

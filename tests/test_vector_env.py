@@ -14,6 +14,7 @@ from heatmon_env.heat import heat_rate
 from heatmon_env.scenario import ScenarioError, list_configs, load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
 from heatmon_env.vector.barriers import BatchBarriers
+from heatmon_env.vector.coupled import CoupledFallback
 from heatmon_env.vector.compiled_period import MappedPeriod
 from heatmon_env.vector.period_kernel import PeriodKernel
 from heatmon_env.world import World
@@ -143,8 +144,11 @@ def test_scalar_path_taken_and_counted(monkeypatch, backend):
     monkeypatch.setattr(BatchBarriers, "filter", flaky)
     for cls in (MappedPeriod, PeriodKernel):
         monkeypatch.setattr(cls, "__call__", flaky_call_of(cls.__call__))
+    monkeypatch.setattr(CoupledFallback, "decide", lambda self, *a: False)  # nor by DAQP
     venv = _compare("three_uav_kd1", "bezier", steps=40, backend=backend)
     assert venv.world.backend == backend
+    # compiled: a flagged copy is redone step by step in the batch first (counted there
+    # when none of its steps needs a solve), the scalar world only when DAQP fails too
     assert venv.world.scalar_periods > 0
     assert venv.world.batch_periods + venv.world.scalar_periods == 2 * 40
 

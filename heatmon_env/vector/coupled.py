@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from ..robots import BufferedFunction
 from ..safety import SafetyFilter
 
 __all__ = ["CoupledFallback"]
@@ -51,13 +52,19 @@ class CoupledFallback:
         #: parts and coupled QPs solved, and how many were infeasible
         self.part_solves = self.coupled_solves = self.infeasible = 0
 
-    def _qp(self, n_rows: int, n_var: int) -> ca.Function:
+    def _qp(self, n_rows: int, n_var: int) -> tuple[BufferedFunction, dict[str, int]]:
+        """DAQP for ``n_rows`` dense rows of ``n_var`` variables, on numpy buffers (a plain
+        call converts every argument: ~1 ms here, where the solve takes microseconds)."""
         key = (n_rows, n_var)
         if key not in self._solvers:
             h = ca.Sparsity.dense(n_var, n_var)
             a = ca.Sparsity.dense(n_rows, n_var)
-            self._solvers[key] = ca.conic("heatmon_fallback", "daqp", {"h": h, "a": a},
-                                          {"error_on_fail": False})
+            f = ca.conic("heatmon_fallback", "daqp", {"h": h, "a": a}, {"error_on_fail": False})
+            bf = BufferedFunction(f)
+            idx = {k: f.index_in(k) for k in ("h", "g", "a", "lba", "uba", "lbx", "ubx")}
+            bf.args[idx["h"]][:] = (2 * np.eye(n_var)).ravel()
+            bf.args[idx["lba"]][:] = -np.inf
+            self._solvers[key] = (bf, idx)
         return self._solvers[key]
 
     def _solve(self, a: F, b: F, x_nom: F, box: F) -> F | None:
@@ -67,11 +74,19 @@ class CoupledFallback:
         a, b = a[keep], b[keep]
         if not keep.any():
             return np.minimum(np.maximum(x_nom, -box), box)
-        f = self._qp(a.shape[0], a.shape[1])
-        r = f(h=2 * np.eye(a.shape[1]), g=-2 * x_nom, a=a, lba=-np.inf, uba=b,
-              lbx=-box, ubx=box)
-        x = np.asarray(r["x"], float).ravel()
-        if not f.stats()["success"] or not (a @ x - b <= ROW_TOL).all():
+        f, idx = self._qp(a.shape[0], a.shape[1])
+        for arg in f.args[len(idx):]:  # no warm start (x0, multipliers) from another QP
+            arg[:] = 0.0
+        f.args[idx["g"]][:] = -2 * x_nom
+        f.args[idx["a"]][:] = a.ravel(order="F")  # column-major
+        f.args[idx["uba"]][:] = b
+        f.args[idx["lbx"]][:] = -box
+        f.args[idx["ubx"]][:] = box
+        f()
+        x = f.res[0].copy()
+        # infeasible: DAQP's point violates a row (the status is not kept by buffers)
+        if not (np.isfinite(x).all() and (a @ x - b <= ROW_TOL).all()
+                and (np.abs(x) <= box + ROW_TOL).all()):
             self.infeasible += 1
             return None
         return x

@@ -32,6 +32,10 @@ from . import lanes
 
 __all__ = ["PeriodKernel", "period_kernel_body"]
 
+#: SX instructions of one physics step above which the kernel is not generated (its C would
+#: take minutes to compile; large teams keep the mapped per-copy period): three UAVs with
+#: a safety layer have ~5,300
+MAX_INSTRUCTIONS = 40_000
 SIGNATURE = "const double* restrict z, const double* restrict W, double* restrict out, long bp"
 CALL = "z, W, out, bp"
 
@@ -50,6 +54,9 @@ def period_kernel_body(world) -> tuple[Callable[[int], list[str]], dict]:
     safety = world.safety if world.use_safety and world.safety.n_var > 0 else None
     step = build_uav_step(team, dt, safety)  # SX: every candidate, the expanded period
     body, acc = _physics_step_body(step, n, world.monitor, safety)
+    if body.n_instructions() > MAX_INSTRUCTIONS:
+        raise NotImplementedError(f"period kernel: {body.n_instructions()} instructions per"
+                                  f" physics step (more than {MAX_INSTRUCTIONS})")
     heat = _heat_step(m, n, dt)
     nx = body.nnz_in(0)
     n_pos = 2 * n * (2 * n_sub + 1)
