@@ -151,7 +151,8 @@ def test_generated_heat_step_is_the_numpy_definition(shape):
                                       np.hstack([pts[1].T, pts[2].T]).T.ravel(), poi.ravel(),
                                       g.T.ravel(), hw])
             gains = dict(zip(("k_r", "k_d", "k_sigma", "sigma_min", "sigma_max", "l_max"), g))
-            x1 = rk4_step(lambda x, s: heat_rate(x, poi, pts[s], **gains), xi, dt)
+            x1 = rk4_step(lambda x, s, poi=poi, pts=pts, gains=gains:
+                          heat_rate(x, poi, pts[s], **gains), xi, dt)
             ref[:m, e] = x1
             ref[m, e] = 0.5 * dt * (np.sum(hw * xi**2) + np.sum(hw * x1**2))
         out = np.zeros((m + 1, B))

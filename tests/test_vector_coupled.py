@@ -7,10 +7,10 @@ import pytest
 
 import heatmon_env
 from heatmon_env.compiled import find_compiler
+from heatmon_env.scenario import load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
 from heatmon_env.vector.coupled import CoupledFallback
 from heatmon_env.world import World
-from heatmon_env.scenario import load_scenario
 
 
 def test_undecided_parts_stay_in_the_batch_with_the_worlds_trajectory():

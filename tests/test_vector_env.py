@@ -14,8 +14,8 @@ from heatmon_env.heat import heat_rate
 from heatmon_env.scenario import ScenarioError, list_configs, load_scenario
 from heatmon_env.vector import BatchHeatMonitoringEnv
 from heatmon_env.vector.barriers import BatchBarriers
-from heatmon_env.vector.coupled import CoupledFallback
 from heatmon_env.vector.compiled_period import MappedPeriod
+from heatmon_env.vector.coupled import CoupledFallback
 from heatmon_env.vector.period_kernel import PeriodKernel
 from heatmon_env.world import World
 

@@ -38,8 +38,8 @@ from ..robots import double_integrator, saturate, uav_tracking_law
 from ..scenario import Scenario, resolve_pois
 from ..world import World, reference_weights
 from .barriers import BatchBarriers
-from .coupled import CoupledFallback
 from .compiled_period import MappedPeriod, compiled_batch
+from .coupled import CoupledFallback, filter_by_daqp
 from .period_kernel import PeriodKernel
 
 BACKENDS = ("auto", "compiled", "numpy")
@@ -262,7 +262,7 @@ class BatchWorld:
             u = uav_tracking_law(p, v, ref[0], ref[1], ref[2], team.K1, team.K2)  # (27)
             if self.barriers is not None:  # (22)-(25)
                 if sub:
-                    u, ok, changed = self._filter_by_daqp(p, v, u)
+                    u, ok, changed = filter_by_daqp(self.barriers, self._coupled, p, v, u)
                 else:
                     u, ok, _, changed, _ = self.barriers.filter(p, v, u)
                 found &= ok
@@ -290,31 +290,6 @@ class BatchWorld:
             out["min_distance"][kd][done] = res["min_distance"][kd][found]
             out["violations"][kd][done] = res["violations"][kd][found]
         return idx[~found]
-
-    def _filter_by_daqp(self, p: F, v: F, u_nom: F,
-                        ) -> tuple[F, NDArray[np.bool_], NDArray[np.int64]]:
-        """:meth:`BatchBarriers.filter` for the few copies the compiled period left
-        undecided: every part to solve by DAQP (:class:`.coupled.CoupledFallback`: the
-        part's QP, else the coupled one), where the exact candidates' numpy machinery
-        costs more for a handful of copies. Returns ``u``, ``found``, ``changed``."""
-        bb = self.barriers
-        A, b, _ = bb.rows(p, v)
-        R = bb._rob
-        u = u_nom.copy()
-        u[:, R] = np.minimum(np.maximum(u_nom[:, R], -bb._box), bb._box)  # (25)
-        K = p.shape[0]
-        viol = np.full((K, R.size), -1.0)  # per enabled robot, its largest row violation
-        if bb.n_cbf:
-            xr = u[:, R][:, bb._row_e]
-            r = np.einsum("krc,krc->kr", A[:, :-1], xr) - b[:, :-1]
-            viol[:, bb._with_rows] = np.maximum.reduceat(r, bb._starts, axis=1)
-        solve = viol.max(axis=1) > 1e-9
-        found = np.ones(K, bool)
-        for c in np.flatnonzero(solve):
-            found[c] = self._coupled.decide(A[c], b[c], u_nom[c], u[c], R[viol[c] > 0.0])
-        changed = np.zeros(u.shape[:2], int)
-        changed[:, R] = solve[:, None] & (np.abs(u[:, R] - u_nom[:, R]).max(axis=2) > 1e-6)
-        return u, found, changed
 
     def _period_compiled(self, cp: F) -> tuple[dict[str, object], NDArray[np.int64]]:
         """The batch path by the compiled period, all copies in one call."""

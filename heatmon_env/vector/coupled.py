@@ -20,8 +20,9 @@ from numpy.typing import NDArray
 
 from ..robots import BufferedFunction
 from ..safety import SafetyFilter
+from .barriers import BatchBarriers
 
-__all__ = ["CoupledFallback"]
+__all__ = ["CoupledFallback", "filter_by_daqp"]
 
 F = NDArray[np.float64]
 ROW_TOL = 1e-6  #: a DAQP solution counts when it violates no row by more than this
@@ -139,3 +140,35 @@ class CoupledFallback:
         for e, j in enumerate(self.robots):
             u[j] = x[3 * e:3 * e + 3]
         return True
+
+
+def filter_by_daqp(bb: BatchBarriers, fallback: CoupledFallback, p: F, v: F, u_nom: F,
+                   ) -> tuple[F, NDArray[np.bool_], NDArray[np.int64]]:
+    """:meth:`BatchBarriers.filter` for the few copies the compiled period left undecided:
+    every part to solve by DAQP (``fallback``: the part's QP, else the coupled one), where
+    the exact candidates' numpy machinery costs more for a handful of copies.
+
+    Returns
+    -------
+    u : ndarray, shape (K, N, 3)
+    found : ndarray of bool, shape (K,)
+        False where the coupled QP is infeasible too (the scalar world decides).
+    changed : ndarray of int, shape (K, N)
+    """
+    A, b, _ = bb.rows(p, v)
+    R = bb._rob
+    u = u_nom.copy()
+    u[:, R] = np.minimum(np.maximum(u_nom[:, R], -bb._box), bb._box)  # (25)
+    K = p.shape[0]
+    viol = np.full((K, R.size), -1.0)  # per enabled robot, its largest row violation
+    if bb.n_cbf:
+        xr = u[:, R][:, bb._row_e]
+        r = np.einsum("krc,krc->kr", A[:, :-1], xr) - b[:, :-1]
+        viol[:, bb._with_rows] = np.maximum.reduceat(r, bb._starts, axis=1)
+    solve = viol.max(axis=1) > 1e-9
+    found = np.ones(K, bool)
+    for c in np.flatnonzero(solve):
+        found[c] = fallback.decide(A[c], b[c], u_nom[c], u[c], R[viol[c] > 0.0])
+    changed = np.zeros(u.shape[:2], int)
+    changed[:, R] = solve[:, None] & (np.abs(u[:, R] - u_nom[:, R]).max(axis=2) > 1e-6)
+    return u, found, changed

@@ -79,8 +79,8 @@ def period_kernel_body(world) -> tuple[Callable[[int], list[str]], dict]:
                f"    for (int i = 0; i < {18 * n}; ++i) x[i] = LOAD(z + ({m} + i)*bp + e0);"]
         out += [f"    x[{18 * n + i}] = BC({lanes.c_constant(a)});"  # fmin's start: +inf
                 for i, a in enumerate(acc0)]
-        out += [f"    for (int j = 0; j < {n}; ++j) {{ pos[2*j] = x[3*j];"  # instant 0
-                " pos[2*j + 1] = x[3*j + 1]; }",
+        out += [(f"    for (int j = 0; j < {n}; ++j) {{ pos[2*j] = x[3*j];"  # instant 0
+                 " pos[2*j + 1] = x[3*j + 1]; }"),
                 f"    for (int k = 0; k < {n_sub}; ++k) {{",
                 "      const double* pw = W + 12*k;",
                 "      {", *phys, "      }",
