@@ -6,7 +6,7 @@ system C compiler into
 sources, the flags and the CasADi version, so an unchanged problem loads its cached
 library. :func:`nlp_library` generates the derivative sweep of
 :mod:`~agents.nmpc.derivatives` (and the one-call SQP iteration of
-:mod:`~agents.nmpc.rti`) as C, compiles it (``-O2``, a few seconds) and loads each
+:mod:`~agents.nmpc.rti` and the warm start's scoring of :mod:`~agents.nmpc.score`) as C, compiles it (``-O2``, a few seconds) and loads each
 function with ``casadi.external``. Without a compiler, or if compiling fails, one
 warning is issued and the same functions run interpreted in CasADi's virtual machine.
 """
@@ -114,7 +114,8 @@ class NLPFunctions:
     ----------
     functions : dict of casadi.Function
         :data:`FUNCTIONS` and, when built with it, ``rti``
-        (:func:`~agents.nmpc.rti.rti_function`).
+        (:func:`~agents.nmpc.rti.rti_function`); compiled, also ``score``
+        (:mod:`~agents.nmpc.score`).
     compiled : bool
         Whether they run compiled code.
     library : Path or None
@@ -153,6 +154,8 @@ def nlp_library(st: ProblemStructure, form: Formulation, compiled: bool = True) 
         Once per structure, when compiling was asked for and is not possible.
     """
     from .rti import rti_c_source, rti_python
+    from .score import score_c_source
+    from .warm_start import N_CANDIDATES
 
     sym = nlp_functions(st, form)
     if not compiled:
@@ -167,7 +170,8 @@ def nlp_library(st: ProblemStructure, form: Formulation, compiled: bool = True) 
             for name in FUNCTIONS:
                 gen.add(sym[name])
             src = Path(gen.generate(str(tmp) + os.sep)).read_text()
-        sources = {"nmpc_nlp.c": _rest_at_o1(src), "nmpc_rti.c": rti_c_source(st, form, sym)}
+        sources = {"nmpc_nlp.c": _rest_at_o1(src), "nmpc_rti.c": rti_c_source(st, form, sym),
+                   "nmpc_score.c": score_c_source(form, N_CANDIDATES)}
         stats: dict[str, float] = {}
         lib = compile_library("nmpc_nlp", sources, [f"-I{daqp[0]}"], [str(daqp[1])],
                               stats=stats)
@@ -178,5 +182,6 @@ def nlp_library(st: ProblemStructure, form: Formulation, compiled: bool = True) 
         return NLPFunctions({**sym, "rti": rti_python(st, form, sym)}, False, symbolic=sym)
     funcs = {name: ca.external(sym[name].name(), str(lib)) for name in FUNCTIONS}
     funcs["rti"] = ca.external("nmpc_rti", str(lib))
+    funcs["score"] = ca.external("nmpc_score", str(lib))  # the warm start's (agents.nmpc.score)
     return NLPFunctions(funcs, True, lib, time.perf_counter() - t0, stats["compile_cpu_s"],
                         symbolic=sym)

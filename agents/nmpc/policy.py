@@ -245,7 +245,8 @@ class NMPCPolicy(SolverCalls, Policy):
         pr = self._problem()
         last_ok = not self._success or self._success[-1]
         scorer = self._call(pr, "scorer") if pr.functions else pr.scorer
-        return self._warm_start(pr.structure, pr.formulation, scorer, prev, p, last_ok)
+        return self._warm_start(pr.structure, pr.formulation, scorer, prev, p, last_ok,
+                                self._call(pr, "score") if pr.functions else None)
 
     def control_points(self, x: F, p: F) -> F:
         """The control points ``(4, d)`` of decision vector ``x`` under parameters ``p``."""

@@ -43,6 +43,8 @@ class SolverCalls:
                 fn = problem.functions["rti"] if problem.functions else None
             elif name == "solver":  # the full solver is made on its first read
                 fn = problem.solver
+            elif name == "score":  # compiled only (agents.nmpc.score)
+                fn = problem.functions.functions.get("score") if problem.functions else None
             else:
                 fn = {"terms": problem.terms, "scorer": problem.scorer}[name]
             if not isinstance(fn, ca.Function):

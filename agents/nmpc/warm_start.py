@@ -1,7 +1,8 @@
 """The solver's starting point: initial-guess candidates and their scoring.
 
 Every :data:`MULTISTART_PERIOD` solves (and after a failure) a few candidates are scored
-with the NLP's own cost plus the slack penalty, in one vectorised call: the previous
+with the NLP's own cost plus the slack penalty, in one vectorised call (compiled: the
+whole scoring in one C function, :mod:`agents.nmpc.score`): the previous
 curve re-issued one period later (the receding-horizon warm start), a curve that stops,
 and curves heading at full speed for the POIs of largest ``H_i xi_i^2``. In between, the
 shifted previous curve alone starts the solver. The heat model (6) with its
@@ -149,7 +150,7 @@ class WarmStart:
 
     def __call__(self, st: ProblemStructure, form: Formulation,
                  scorer: ca.Function | BufferedCall, prev: F, p: F,
-                 last_ok: bool = True) -> F:
+                 last_ok: bool = True, score: BufferedCall | None = None) -> F:
         """The starting point of the next solve.
 
         Parameters
@@ -160,6 +161,10 @@ class WarmStart:
             The parameters of this solve.
         last_ok : bool
             Whether the previous solve succeeded (a failure forces the scoring).
+        score : BufferedCall, optional
+            The compiled ``nmpc_score`` (:mod:`agents.nmpc.score`): the whole of
+            :func:`best_candidate` in one C call, with the same result; ``scorer`` is then
+            not used.
         """
         self.calls += 1
         shifted = self.shift(st, prev)
@@ -167,6 +172,12 @@ class WarmStart:
             self.scores = None
             x0 = _free(st, shifted)
             return np.minimum(np.maximum(x0, form.lbx, out=x0), form.ubx, out=x0)  # clip
+        if score is not None:
+            candidates(st, form, shifted, p, score.args[0])
+            score.args[1][...] = p
+            score()
+            self.scores = score.res[1].copy()
+            return score.res[0].copy()
         buf = scorer.args[0] if isinstance(scorer, BufferedCall) else None
         x0, self.scores = best_candidate(form, scorer, candidates(st, form, shifted, p, buf), p)
         return x0
