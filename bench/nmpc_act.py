@@ -4,13 +4,18 @@ A closed loop of a packaged scenario (``three_uav_kd1`` and ``single_uav`` by de
 in process with the default NMPC (``rti``, lean statistics unless ``--stats full``). Every
 ``act`` is timed by the CPU time of its thread (``thread_time``, not disturbed by other
 jobs' load), and so is each compiled call inside it: the real-time iteration (the
-solve) and, every fourth period, the warm start's candidate scorer (one vectorised
-evaluation of the NLP's cost and constraints). Reported per agent and period: the
-act's CPU time, the solve's, the scorer's (averaged over all periods), and the rest (the
-Python work of the act: parameters, the warm start's choice, the stall detector, the
-control points), with the rest as a fraction of the solve -- with and without the scorer
-counted as part of the solver's work -- and the stall monitor's update (``agents.deadlock``,
-called by the act) timed apart, as part of the rest.
+solve) and, every fourth period, the warm start's candidate scorer (a second compiled
+call: the NLP's cost and constraints at four candidates and their scores,
+``agents.nmpc.score``). Reported per agent and period: the act's CPU time, the solve's,
+the scorer's (averaged over all periods), and the rest (the Python work of the act:
+reading the info, parameters, the warm start's candidates, the stall detector, the
+control points, the statistics), with the rest as a fraction of the solver's work under
+both readings of "the solver call": the real-time iteration and the scorer together
+(``rest / (solve + scorer)``), or the real-time iteration alone with the scorer counted
+as overhead (``(rest + scorer) / solve``). Timed apart, as parts of the rest: the stall
+monitor's update (``agents.deadlock``) and the building of the infos an act's read
+triggers (the env's work: with the lazy infos, none unless a key outside
+``heatmon_env.info_lazy.QUICK_KEYS`` is read).
 
 Run from the repository root::
 
@@ -31,6 +36,7 @@ from pathlib import Path
 import heatmon_env
 from agents.base import make_policy
 from agents.nmpc.calls import BufferedCall
+from heatmon_env.info_lazy import StepInfos
 
 RESULTS = "runs/bench/nmpc_act.json"
 
@@ -66,7 +72,7 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
     timed: list[_Timed] = []
     for pol in pols:
         for key, call in list(pol._calls.items()):
-            if call is not None and key[1] in ("rti", "scorer", "solver", "terms"):
+            if call is not None and key[1] in ("rti", "scorer", "score", "solver", "terms"):
                 pol._calls[key] = t = _Timed(call)
                 timed.append(t)
                 if getattr(pol, "_rti_call", None) is call:  # the act's own binding
@@ -83,6 +89,21 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
                 monitor[0] += time.thread_time() - c
 
         pol._monitor.update = timed_update
+    built = [0.0]  # the infos' building, whoever triggers it (inside an act here)
+    base = env.unwrapped
+    convert, build = base._array_infos, StepInfos._build
+
+    def cpu_timed(fn):
+        def run(*a, **k):
+            c = time.thread_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                built[0] += time.thread_time() - c
+        return run
+
+    base._array_infos = cpu_timed(convert)
+    StepInfos._build = cpu_timed(build)
     acts = 0.0
     periods = 0
     while env.agents:
@@ -91,12 +112,14 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
         acts += time.thread_time() - c
         periods += 1
         obs, _r, _te, _tr, infos = env.step(actions)
+    base._array_infos, StepInfos._build = convert, build
     n = len(pols)
     per = 1e6 / (periods * n)  # s -> us per agent and period
     by = {"solve": 0.0, "scorer": 0.0, "terms": 0.0}
     for t in timed:
         name = t.call.function.name()
-        by["scorer" if name == "nmpc_fg_map" else "terms" if "terms" in name else "solve"] += (
+        by["scorer" if name in ("nmpc_fg_map", "nmpc_score") else "terms" if "terms" in name
+           else "solve"] += (
             t.total * per)
     solve, scorer, terms = by["solve"], by["scorer"], by["terms"]
     act = acts * per
@@ -105,8 +128,10 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
     level = getattr(pols[0], "stats_level", "full (no levels)")  # the level the policy ran
     return {"config": config, "agents": n, "periods": periods, "stats": level,
             "act_us": act, "solve_us": solve, "scorer_us": scorer, "terms_us": terms,
-            "rest_us": rest, "monitor_us": mon,
-            "rest_over_solve": rest / solve, "rest_over_solve_and_scorer": rest / (solve + scorer),
+            "rest_us": rest, "monitor_us": mon, "infos_us": built[0] * per,
+            "rest_over_solve_and_scorer": rest / (solve + scorer),
+            "rest_and_scorer_over_solve": (rest + scorer) / solve,
+            "rest_over_solve": rest / solve,
             "rest_without_monitor_over_solve": (rest - mon) / solve,
             "failures": sum(p.stats().failures for p in pols)}
 
@@ -121,15 +146,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = [closed_loop(c, args.duration, args.stats) for c in args.configs.split(",")]
     print("| config | agents | stats | act µs | solve µs | scorer µs | cost terms µs | rest µs |"
-          " of it stall monitor µs | rest / solve | rest / (solve + scorer) |"
-          " rest without the monitor / solve |")
+          " of it stall monitor µs | of it infos built µs | rest / (solve + scorer) |"
+          " (rest + scorer) / solve |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['config']} | {r['agents']} | {r['stats']} | {r['act_us']:.0f} |"
               f" {r['solve_us']:.0f} | {r['scorer_us']:.0f} | {r['terms_us']:.0f} |"
-              f" {r['rest_us']:.0f} | {r['monitor_us']:.0f} |"
-              f" {100 * r['rest_over_solve']:.0f} % | {100 * r['rest_over_solve_and_scorer']:.0f} % |"
-              f" {100 * r['rest_without_monitor_over_solve']:.0f} % |")
+              f" {r['rest_us']:.0f} | {r['monitor_us']:.0f} | {r['infos_us']:.0f} |"
+              f" {100 * r['rest_over_solve_and_scorer']:.0f} % |"
+              f" {100 * r['rest_and_scorer_over_solve']:.0f} % |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"rows": rows, "cpu_info": _cpu()}, indent=2))

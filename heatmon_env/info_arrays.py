@@ -185,6 +185,17 @@ _SAFETY_KNOWN = frozenset({"interventions", "qp_failures", "safety_distance", "c
                            "min_distance", "violations", "totals"})
 
 
+def array_value(val: Any) -> Any:
+    """One plain (not nested) value of the structured infos as the array view holds it."""
+    if type(val) is float:
+        return np.array(val)
+    if type(val) is np.ndarray and val.dtype.kind == "f":
+        return val.copy()
+    d: dict[str, Any] = {}
+    _put(d, "value", val)
+    return d["value"]
+
+
 def _per_kind(d: dict[str, Any], prefix: str, values: Mapping[str, Any], dtype: Any,
               empty: float, kinds: Sequence[str] = KINDS) -> None:
     for kd in kinds:

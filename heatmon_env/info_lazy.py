@@ -9,6 +9,11 @@ copies; the dicts of :class:`heatmon_env.info.AgentInfo` (and their array view,
 when some agent's info is read. A copy (``dict(info)``, ``copy.copy``, ``pickle``) is a
 plain ``dict``.
 
+A few entries (:data:`QUICK_KEYS`, what a controller reads each period) are made alone on
+their first read (indexing, ``get``, ``in``) from the same snapshot, equal to what the
+whole build gives them, without making the others; any other use makes the rest and
+keeps them.
+
 Until it is filled the dict holds one placeholder entry, so that C code which reads a
 dict's size before asking its ``items()`` (the ``json`` encoder does) sees a non-empty
 mapping and asks; every Python-level read fills it first and never sees the placeholder.
@@ -19,10 +24,17 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from typing import Any
 
-__all__ = ["LazyInfo"]
+import numpy as np
+
+from .info_arrays import array_value
+
+__all__ = ["QUICK_KEYS", "LazyInfo"]
 
 #: the placeholder key of an unfilled info (removed by the fill)
 _PENDING = "__heatmon_info_pending__"
+#: entries of the array view that a read makes alone (:meth:`StepInfos.quick`)
+QUICK_KEYS = frozenset({"t", "position", "velocity", "theta", "xi", "poi_xy", "poi_active",
+                        "control_points", "others_position", "others_control_points"})
 
 
 class LazyInfo(dict):
@@ -32,21 +44,42 @@ class LazyInfo(dict):
     ----------
     make : callable
         Returns the entries (a mapping); called at most once.
+    quick : callable, optional
+        ``quick(key)``: the entry ``key`` of :data:`QUICK_KEYS` alone, as ``make()`` would
+        give it; the entries it made are kept by the fill.
     """
 
-    __slots__ = ("_make",)
+    __slots__ = ("_make", "_quick")
 
-    def __init__(self, make: Callable[[], dict[str, Any]]) -> None:
+    def __init__(self, make: Callable[[], dict[str, Any]],
+                 quick: Callable[[str], Any] | None = None) -> None:
         super().__init__()
         self._make: Callable[[], dict[str, Any]] | None = make
+        self._quick = quick
         dict.__setitem__(self, _PENDING, None)
 
     def _fill(self) -> None:
         make = self._make
         if make is not None:
             self._make = None
+            made = make()
             dict.__delitem__(self, _PENDING)
-            dict.update(self, make())
+            if not dict.__len__(self):
+                dict.update(self, made)
+                return
+            # the entries made alone stay (a caller may hold them), in make()'s order
+            have = dict(dict.items(self))
+            dict.clear(self)
+            for k, v in made.items():
+                dict.__setitem__(self, k, have.get(k, v))
+
+    def _one(self, key: Any) -> Any:
+        """Entry ``key`` made alone (the info unfilled, ``key`` quick), else a fill."""
+        if dict.__contains__(self, key):
+            return dict.__getitem__(self, key)
+        value = self._quick(key)
+        dict.__setitem__(self, key, value)
+        return value
 
     @property
     def is_built(self) -> bool:
@@ -55,6 +88,8 @@ class LazyInfo(dict):
 
     # every read or write of the mapping fills it first
     def __getitem__(self, key: Any) -> Any:
+        if self._make is not None and self._quick is not None and key in QUICK_KEYS:
+            return self._one(key)
         self._fill()
         return dict.__getitem__(self, key)
 
@@ -67,6 +102,8 @@ class LazyInfo(dict):
         dict.__delitem__(self, key)
 
     def __contains__(self, key: object) -> bool:
+        if self._make is not None and self._quick is not None and key in QUICK_KEYS:
+            return True  # the array view always holds them
         self._fill()
         return dict.__contains__(self, key)
 
@@ -123,6 +160,8 @@ class LazyInfo(dict):
         return dict.items(self)
 
     def get(self, key: Any, default: Any = None) -> Any:
+        if self._make is not None and self._quick is not None and key in QUICK_KEYS:
+            return self._one(key)
         self._fill()
         return dict.get(self, key, default)
 
@@ -202,7 +241,29 @@ class StepInfos:
         view = self.structured if mode == "structured" else self.arrays
         if not self.lazy:
             return view()
-        return {ag: LazyInfo(lambda ag=ag: view()[ag]) for ag in self._agents}
+        if mode == "structured":
+            return {ag: LazyInfo(lambda ag=ag: view()[ag]) for ag in self._agents}
+        return {ag: LazyInfo(lambda ag=ag: view()[ag], lambda key, ag=ag: self.quick(ag, key))
+                for ag in self._agents}
+
+    def quick(self, agent: str, key: str) -> Any:
+        """Entry ``key`` (of :data:`QUICK_KEYS`) of ``agent``'s array view, made alone from
+        the snapshot as the whole view makes it (the view's own value once it is built).
+
+        Lazy infos only: the extensions then add no entry of these keys (the paper's
+        communication setting adds the messages' ages and ``xi_error``).
+        """
+        if self._arrays is not None:
+            return self._arrays[agent][key]
+        env = self._env
+        src = _QUICK_SOURCE.get(key)
+        if src is not None:  # (snapshot entry, one row per agent)
+            val = self._snap[src[0]]
+            return array_value(val[env._index[agent]] if src[1] else val)
+        idx = [r for r, b in enumerate(env.possible_agents) if b != agent]  # scenario order
+        src_arr, shape = ((self._snap[2], (3,)) if key == "others_position"
+                          else (self._snap[8], (4, 3)))
+        return np.array(src_arr[idx], float).reshape(len(idx), *shape)
 
     def _build(self) -> dict[str, dict]:
         env = self._env
@@ -236,6 +297,12 @@ class StepInfos:
             for ag, info in infos.items():
                 info["invalid_actions"] = int(invalid[index[ag]])
         return infos
+
+
+#: the quick keys read from the snapshot: (index in StepInfos._snap, one row per agent)
+_QUICK_SOURCE = {"t": (0, False), "position": (2, True), "velocity": (3, True),
+                 "theta": (4, True), "xi": (5, False), "poi_xy": (6, False),
+                 "poi_active": (7, False), "control_points": (8, True)}
 
 
 def _frozen(a: Any) -> Any:

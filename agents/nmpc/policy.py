@@ -189,6 +189,8 @@ class NMPCPolicy(SolverCalls, Policy):
         # views of the parameter buffer, filled in place by parameters()
         n_stage = 2 * st.n_f + 1
         self._p_others = p[sl["others"]].reshape(n_stage, st.n_others, 2)
+        # the same buffer, other-major: (n_others, n_stage, 2), the batched product's output
+        self._p_others_r = self._p_others.transpose(1, 0, 2) if st.n_others else None
         self._p_prev = p[sl["prev"]].reshape(st.n_f, st.d)
         self._v = {k: p[sl[k]] for k in ("p0", "v0", "a0", "theta0", "xi0", "h", "poi")}
         self._d, self._n_free, self._horizon = st.d, st.n_free, st.horizon
@@ -199,6 +201,10 @@ class NMPCPolicy(SolverCalls, Policy):
             np.eye(3)[0], np.eye(3)[1], st.horizon,
             np.eye(3)[2] if st.acc_continuity else None))  # c_k = W[k] . (p0, v0, a0)
         self._state = np.zeros((3, st.d))  # rows p0, v0, a0
+        # under (20) the rows are p's own p0, v0, a0 (adjacent in its layout): a view
+        self._state_in_p = st.acc_continuity and sl["p0"].start == 0 and sl["a0"].stop == 3 * st.d
+        if self._state_in_p:
+            self._state = p[: 3 * st.d].reshape(3, st.d)
         self._lam_x = np.zeros(form.lbx.size)
         self._lam_g = np.zeros(form.lbg.size)
         self._rti_iterations = np.array([float(self.config.rti_iterations)])
@@ -230,12 +236,10 @@ class NMPCPolicy(SolverCalls, Policy):
             active = info.get("poi_active")
             if active is not None:
                 np.multiply(h, active, out=h)
-        p_others = self._p_others
-        if p_others.shape[1]:  # the others' curves, scenario order (either info view)
+        if self._p_others_r is not None:  # the others' curves, scenario order (either view)
             others = others_array(info, "control_points")
-            basis = pr.formulation.others_basis
-            for r in range(p_others.shape[1]):
-                np.matmul(basis, others[r, :, :2], out=p_others[:, r, :])
+            # one batched product, each other's the same BLAS call as alone
+            np.matmul(pr.formulation.others_basis, others[:, :, :2], out=self._p_others_r)
         if pr.structure.k_r > 0:
             np.matmul(pr.formulation.previous_basis, prev, out=self._p_prev)  # (17)
         return self._p, prev
@@ -301,11 +305,12 @@ class NMPCPolicy(SolverCalls, Policy):
         d = self._d
         if ok:
             state = self._state
-            v = self._v
-            state[0] = v["p0"]
-            state[1] = v["v0"]
-            if st.acc_continuity:
-                state[2] = v["a0"]
+            if not self._state_in_p:
+                v = self._v
+                state[0] = v["p0"]
+                state[1] = v["v0"]
+                if st.acc_continuity:
+                    state[2] = v["a0"]
             nfix = self._fixed_w.shape[0]
             np.matmul(self._fixed_w, state, out=out[:nfix, :d])
             out[nfix:, :d] = x[: self._n_free].reshape(-1, d)
