@@ -33,8 +33,11 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 import heatmon_env
 from agents.base import make_policy
+from agents.nmpc.warm_start import candidates
 from agents.nmpc.calls import BufferedCall
 from heatmon_env.info_lazy import StepInfos
 
@@ -104,36 +107,79 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
 
     base._array_infos = cpu_timed(convert)
     StepInfos._build = cpu_timed(build)
+    fused = [pol for pol in pols if getattr(pol, "_act_call", None) is not None]
+    for pol in fused:  # the act's one compiled call (agents.nmpc.act_c)
+        pol._act_call = t = _Timed(pol._act_call)
+        timed.append(t)
+    replay = {"solve": 0.0, "scorer": 0.0}
     acts = 0.0
     periods = 0
     while env.agents:
+        before = {pol: (pol._lam_g.copy(), np.asarray(infos[pol.agent]["control_points"],
+                                                      float)[:, : pol._d].copy())
+                  for pol in fused}
         c = time.thread_time()
         actions = team.act(obs, infos)
         acts += time.thread_time() - c
         periods += 1
+        for pol, (lam_g0, prev) in before.items():  # outside the act's time
+            _replay(pol, lam_g0, prev, replay)
         obs, _r, _te, _tr, infos = env.step(actions)
     base._array_infos, StepInfos._build = convert, build
     n = len(pols)
     per = 1e6 / (periods * n)  # s -> us per agent and period
-    by = {"solve": 0.0, "scorer": 0.0, "terms": 0.0}
+    by = {"solve": 0.0, "scorer": 0.0, "terms": 0.0, "act_call": 0.0}
     for t in timed:
         name = t.call.function.name()
         by["scorer" if name in ("nmpc_fg_map", "nmpc_score") else "terms" if "terms" in name
-           else "solve"] += (
-            t.total * per)
+           else "act_call" if name == "nmpc_act" else "solve"] += t.total * per
+    act_call = by["act_call"]
+    if fused:  # the compiled act's solve and scorer, each timed again on the same inputs
+        by["solve"] += replay["solve"] * per
+        by["scorer"] += replay["scorer"] * per
     solve, scorer, terms = by["solve"], by["scorer"], by["terms"]
     act = acts * per
     rest = act - solve - scorer - terms
     mon = monitor[0] * per
     level = getattr(pols[0], "stats_level", "full (no levels)")  # the level the policy ran
     return {"config": config, "agents": n, "periods": periods, "stats": level,
-            "act_us": act, "solve_us": solve, "scorer_us": scorer, "terms_us": terms,
+            "fused": bool(fused), "act_us": act, "act_call_us": act_call,
+            "python_us": act - act_call - (0.0 if fused else solve + scorer + terms),
+            "solve_us": solve, "scorer_us": scorer, "terms_us": terms,
             "rest_us": rest, "monitor_us": mon, "infos_us": built[0] * per,
             "rest_over_solve_and_scorer": rest / (solve + scorer),
             "rest_and_scorer_over_solve": (rest + scorer) / solve,
             "rest_over_solve": rest / solve,
             "rest_without_monitor_over_solve": (rest - mon) / solve,
             "failures": sum(p.stats().failures for p in pols)}
+
+
+def _replay(pol, lam_g0: np.ndarray, prev: np.ndarray, replay: dict[str, float]) -> None:
+    """Time the real-time iteration and (when it scored) the scorer of the compiled act
+    just made, each called again on that act's own inputs (its parameters, start and
+    multipliers): the solver's share of the one compiled call."""
+    if pol._status[-1] != "rti":
+        return  # a fallback: its solver calls were timed as they ran
+    pr = pol.problem
+    res = pol._act_call.call.res
+    rti = pol._call(pr, "rti")
+    rti = getattr(rti, "call", rti)
+    rti.args[0][:] = res[5]
+    rti.args[1][:] = res[4]
+    rti.args[2][:] = lam_g0
+    rti.args[3][:] = pol._rti_iterations
+    c = time.thread_time()
+    rti()
+    replay["solve"] += time.thread_time() - c
+    if pol._warm_start.scores is not None:
+        score = pol._call(pr, "score")
+        score = getattr(score, "call", score)
+        st = pr.structure
+        candidates(st, pr.formulation, pol._warm_start.shift(st, prev), res[4], score.args[0])
+        score.args[1][:] = res[4]
+        c = time.thread_time()
+        score()
+        replay["scorer"] += time.thread_time() - c
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,12 +191,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     rows = [closed_loop(c, args.duration, args.stats) for c in args.configs.split(",")]
-    print("| config | agents | stats | act µs | solve µs | scorer µs | cost terms µs | rest µs |"
-          " of it stall monitor µs | of it infos built µs | rest / (solve + scorer) |"
-          " (rest + scorer) / solve |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| config | agents | stats | act µs | compiled act call µs | Python µs | solve µs |"
+          " scorer µs | cost terms µs | rest µs | of it stall monitor µs |"
+          " of it infos built µs | rest / (solve + scorer) | (rest + scorer) / solve |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['config']} | {r['agents']} | {r['stats']} | {r['act_us']:.0f} |"
+              f" {r['act_call_us']:.0f} | {r['python_us']:.0f} |"
               f" {r['solve_us']:.0f} | {r['scorer_us']:.0f} | {r['terms_us']:.0f} |"
               f" {r['rest_us']:.0f} | {r['monitor_us']:.0f} | {r['infos_us']:.0f} |"
               f" {100 * r['rest_over_solve_and_scorer']:.0f} % |"

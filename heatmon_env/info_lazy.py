@@ -22,6 +22,7 @@ mapping and asks; every Python-level read fills it first and never sees the plac
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -74,12 +75,13 @@ class LazyInfo(dict):
                 dict.__setitem__(self, k, have.get(k, v))
 
     def _one(self, key: Any) -> Any:
-        """Entry ``key`` made alone (the info unfilled, ``key`` quick), else a fill."""
-        if dict.__contains__(self, key):
+        """Entry ``key`` of :data:`QUICK_KEYS` of the unfilled info, made alone once."""
+        try:
             return dict.__getitem__(self, key)
-        value = self._quick(key)
-        dict.__setitem__(self, key, value)
-        return value
+        except KeyError:
+            value = self._quick(key)
+            dict.__setitem__(self, key, value)
+            return value
 
     @property
     def is_built(self) -> bool:
@@ -88,9 +90,10 @@ class LazyInfo(dict):
 
     # every read or write of the mapping fills it first
     def __getitem__(self, key: Any) -> Any:
-        if self._make is not None and self._quick is not None and key in QUICK_KEYS:
-            return self._one(key)
-        self._fill()
+        if self._make is not None:
+            if self._quick is not None and key in QUICK_KEYS:
+                return self._one(key)
+            self._fill()
         return dict.__getitem__(self, key)
 
     def __setitem__(self, key: Any, value: Any) -> None:
@@ -243,7 +246,7 @@ class StepInfos:
             return view()
         if mode == "structured":
             return {ag: LazyInfo(lambda ag=ag: view()[ag]) for ag in self._agents}
-        return {ag: LazyInfo(lambda ag=ag: view()[ag], lambda key, ag=ag: self.quick(ag, key))
+        return {ag: LazyInfo(lambda ag=ag: view()[ag], partial(self.quick, ag))
                 for ag in self._agents}
 
     def quick(self, agent: str, key: str) -> Any:
@@ -259,7 +262,11 @@ class StepInfos:
         src = _QUICK_SOURCE.get(key)
         if src is not None:  # (snapshot entry, one row per agent)
             val = self._snap[src[0]]
-            return array_value(val[env._index[agent]] if src[1] else val)
+            if src[1]:
+                val = val[env._index[agent]]
+            if type(val) is np.ndarray and val.dtype.kind == "f":  # array_value's common case
+                return val.copy()
+            return array_value(val)
         idx = [r for r, b in enumerate(env.possible_agents) if b != agent]  # scenario order
         src_arr, shape = ((self._snap[2], (3,)) if key == "others_position"
                           else (self._snap[8], (4, 3)))

@@ -153,6 +153,7 @@ def nlp_library(st: ProblemStructure, form: Formulation, compiled: bool = True) 
     RuntimeWarning
         Once per structure, when compiling was asked for and is not possible.
     """
+    from .act_c import act_c_source
     from .rti import rti_c_source, rti_python
     from .score import score_c_source
     from .warm_start import N_CANDIDATES
@@ -171,7 +172,8 @@ def nlp_library(st: ProblemStructure, form: Formulation, compiled: bool = True) 
                 gen.add(sym[name])
             src = Path(gen.generate(str(tmp) + os.sep)).read_text()
         sources = {"nmpc_nlp.c": _rest_at_o1(src), "nmpc_rti.c": rti_c_source(st, form, sym),
-                   "nmpc_score.c": score_c_source(form, N_CANDIDATES)}
+                   "nmpc_score.c": score_c_source(form, N_CANDIDATES),
+                   "nmpc_act.c": act_c_source(st, form, N_CANDIDATES)}
         stats: dict[str, float] = {}
         lib = compile_library("nmpc_nlp", sources, [f"-I{daqp[0]}"], [str(daqp[1])],
                               stats=stats)
@@ -183,5 +185,6 @@ def nlp_library(st: ProblemStructure, form: Formulation, compiled: bool = True) 
     funcs = {name: ca.external(sym[name].name(), str(lib)) for name in FUNCTIONS}
     funcs["rti"] = ca.external("nmpc_rti", str(lib))
     funcs["score"] = ca.external("nmpc_score", str(lib))  # the warm start's (agents.nmpc.score)
+    funcs["act"] = ca.external("nmpc_act", str(lib))  # the whole act (agents.nmpc.act_c)
     return NLPFunctions(funcs, True, lib, time.perf_counter() - t0, stats["compile_cpu_s"],
                         symbolic=sym)

@@ -22,6 +22,7 @@ from heatmon_env.scenario_solver import check_solver_options
 from ..base import Policy, SolverStats, register_policy
 from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_heading
 from ..validation import validate_options
+from .act_fused import FusedAct
 from .calls import BufferedCall
 from .config import NMPCConfig, scenario_settings
 from .formulation import COST_TERMS, control_points
@@ -41,8 +42,12 @@ F = NDArray[np.float64]
 STATS_LEVELS = ("lean", "full")
 
 
+#: instance attributes that wrap the solve (tests, callers): the act then takes numpy's path
+_WRAPPED = frozenset({"call_solver", "_rti_compiled"})
+
+
 @register_policy("nmpc")
-class NMPCPolicy(SolverCalls, Policy):
+class NMPCPolicy(FusedAct, SolverCalls, Policy):
     """Decentralised Bezier NMPC for one agent (Pagano et al., Sec. III-E, IV).
 
     ## Model
@@ -212,6 +217,10 @@ class NMPCPolicy(SolverCalls, Policy):
         # without it (interpreted, another solver) or when a subclass wraps call_solver
         direct = self._rti_fn and type(self).call_solver is SolverCalls.call_solver
         self._rti_call = self._call(self.problem, "rti") if direct else None
+        # compiled: the whole act in one C call (agents.nmpc.act_c), on its own buffers
+        self._act_call = None
+        if direct:
+            self._bind_act(self.problem, w.poi_xy, self.config.rti_iterations)
         self._reset_stats()
 
     # ------------------------------------------------------------------ act
@@ -276,13 +285,26 @@ class NMPCPolicy(SolverCalls, Policy):
                                            self._h, priority=rank, poi_xy=poi_xy,
                                            intent=float(np.hypot(*heading)) / self._horizon,
                                            heading=heading)
-        p, prev = self.parameters(info)
-        x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0
         out = np.zeros((4, 3))
         x = lam_x = lam_g = None
+        # the compiled act, unless the solver calls are wrapped on this instance
+        fused = self._act_call is not None and not _WRAPPED & self.__dict__.keys()
+        if fused:
+            prev = np.asarray(info["control_points"], float)[:, : self._d]
+            p = x0 = None
+        else:
+            p, prev = self.parameters(info)
+            x0 = self.initial_guess(prev, p)
         try:
-            if self._rti_call is not None and "call_solver" not in self.__dict__:
+            if fused:
+                x, lam_x, lam_g, ok, status, iters, x0, p = self._act_compiled(info, prev)
+                if ok:
+                    out = self._act_call.res[6].reshape(4, 3).copy()
+                else:  # the numpy path's fallback, from the same parameters and start
+                    self._p[:] = p
+                    p, x0 = self._p, x0.copy()
+            elif self._rti_call is not None and "call_solver" not in self.__dict__:
                 # the compiled real-time iteration, without call_solver's dicts
                 x, lam_x, lam_g, ok, status, iters = self._rti_compiled(x0, p)
             if not ok:
@@ -303,7 +325,9 @@ class NMPCPolicy(SolverCalls, Policy):
         except Exception as err:  # noqa: BLE001  (never crash a rollout)
             ok, status = False, f"exception: {err}"
         d = self._d
-        if ok:
+        if ok and fused and status == "rti":
+            pass  # the curve came with the solve
+        elif ok:
             state = self._state
             if not self._state_in_p:
                 v = self._v
