@@ -9,10 +9,10 @@ copies; the dicts of :class:`heatmon_env.info.AgentInfo` (and their array view,
 when some agent's info is read. A copy (``dict(info)``, ``copy.copy``, ``pickle``) is a
 plain ``dict``.
 
-A few entries (:data:`QUICK_KEYS`, what a controller reads each period) are made alone on
-their first read (indexing, ``get``, ``in``) from the same snapshot, equal to what the
-whole build gives them, without making the others; any other use makes the rest and
-keeps them.
+The entries a controller reads each period (:data:`QUICK_KEYS`, array view) are made
+together, and alone, on the first read of one of them (indexing, ``get``; ``in`` answers
+without making them) from the same snapshot, equal to what the whole build gives them;
+any other use makes the rest and keeps them.
 
 Until it is filled the dict holds one placeholder entry, so that C code which reads a
 dict's size before asking its ``items()`` (the ``json`` encoder does) sees a non-empty
@@ -46,8 +46,8 @@ class LazyInfo(dict):
     make : callable
         Returns the entries (a mapping); called at most once.
     quick : callable, optional
-        ``quick(key)``: the entry ``key`` of :data:`QUICK_KEYS` alone, as ``make()`` would
-        give it; the entries it made are kept by the fill.
+        ``quick()``: the entries of :data:`QUICK_KEYS` alone, as ``make()`` would give
+        them; the fill keeps them.
     """
 
     __slots__ = ("_make", "_quick")
@@ -75,13 +75,13 @@ class LazyInfo(dict):
                 dict.__setitem__(self, k, have.get(k, v))
 
     def _one(self, key: Any) -> Any:
-        """Entry ``key`` of :data:`QUICK_KEYS` of the unfilled info, made alone once."""
+        """Entry ``key`` of :data:`QUICK_KEYS` of the unfilled info (the first such read
+        makes all of them, and only them)."""
         try:
             return dict.__getitem__(self, key)
         except KeyError:
-            value = self._quick(key)
-            dict.__setitem__(self, key, value)
-            return value
+            dict.update(self, self._quick())
+            return dict.__getitem__(self, key)
 
     @property
     def is_built(self) -> bool:
@@ -249,28 +249,25 @@ class StepInfos:
         return {ag: LazyInfo(lambda ag=ag: view()[ag], partial(self.quick, ag))
                 for ag in self._agents}
 
-    def quick(self, agent: str, key: str) -> Any:
-        """Entry ``key`` (of :data:`QUICK_KEYS`) of ``agent``'s array view, made alone from
-        the snapshot as the whole view makes it (the view's own value once it is built).
+    def quick(self, agent: str) -> dict[str, Any]:
+        """The entries :data:`QUICK_KEYS` of ``agent``'s array view, made alone from the
+        snapshot as the whole view makes them (the view's own values once it is built).
 
         Lazy infos only: the extensions then add no entry of these keys (the paper's
         communication setting adds the messages' ages and ``xi_error``).
         """
         if self._arrays is not None:
-            return self._arrays[agent][key]
-        env = self._env
-        src = _QUICK_SOURCE.get(key)
-        if src is not None:  # (snapshot entry, one row per agent)
-            val = self._snap[src[0]]
-            if src[1]:
-                val = val[env._index[agent]]
-            if type(val) is np.ndarray and val.dtype.kind == "f":  # array_value's common case
-                return val.copy()
-            return array_value(val)
-        idx = [r for r, b in enumerate(env.possible_agents) if b != agent]  # scenario order
-        src_arr, shape = ((self._snap[2], (3,)) if key == "others_position"
-                          else (self._snap[8], (4, 3)))
-        return np.array(src_arr[idx], float).reshape(len(idx), *shape)
+            full = self._arrays[agent]
+            return {k: full[k] for k in QUICK_KEYS}
+        t, _steps, p, v, th, xi, poi, active, cp = self._snap[:9]
+        j = self._env._index[agent]
+        others = self._env._others_idx[j]  # every other robot, scenario order
+        # as ArrayInfos converts them: floats and float arrays copied, the rest by array_value
+        out = {"t": array_value(t), "position": p[j].copy(), "velocity": v[j].copy(),
+               "theta": np.array(float(th[j])), "xi": xi.copy(), "poi_xy": poi.copy(),
+               "poi_active": array_value(active), "control_points": cp[j].copy(),
+               "others_position": p[others], "others_control_points": cp[others]}
+        return out
 
     def _build(self) -> dict[str, dict]:
         env = self._env
@@ -304,12 +301,6 @@ class StepInfos:
             for ag, info in infos.items():
                 info["invalid_actions"] = int(invalid[index[ag]])
         return infos
-
-
-#: the quick keys read from the snapshot: (index in StepInfos._snap, one row per agent)
-_QUICK_SOURCE = {"t": (0, False), "position": (2, True), "velocity": (3, True),
-                 "theta": (4, True), "xi": (5, False), "poi_xy": (6, False),
-                 "poi_active": (7, False), "control_points": (8, True)}
 
 
 def _frozen(a: Any) -> Any:

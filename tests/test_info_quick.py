@@ -1,9 +1,9 @@
 """The entries a controller reads each period, made alone (``heatmon_env.info_lazy``).
 
 Reading one of :data:`~heatmon_env.info_lazy.QUICK_KEYS` of an unfilled array-view info
-makes that entry only; it equals the whole build's (values, dtype, shape), the fill keeps
-the very object read and the whole build's key order, and the structured view is made
-whole as before.
+makes those entries and no other (the view stays unbuilt); each equals the whole build's
+(values, dtype, shape), the fill keeps the very objects read and the whole build's key
+order, and the structured view is made whole as before.
 """
 
 from __future__ import annotations
