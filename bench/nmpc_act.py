@@ -3,19 +3,22 @@
 A closed loop of a packaged scenario (``three_uav_kd1`` and ``single_uav`` by default) runs
 in process with the default NMPC (``rti``, lean statistics unless ``--stats full``). Every
 ``act`` is timed by the CPU time of its thread (``thread_time``, not disturbed by other
-jobs' load), and so is each compiled call inside it: the real-time iteration (the
-solve) and, every fourth period, the warm start's candidate scorer (a second compiled
-call: the NLP's cost and constraints at four candidates and their scores,
-``agents.nmpc.score``). Reported per agent and period: the act's CPU time, the solve's,
-the scorer's (averaged over all periods), and the rest (the Python work of the act:
-reading the info, parameters, the warm start's candidates, the stall detector, the
-control points, the statistics), with the rest as a fraction of the solver's work under
-both readings of "the solver call": the real-time iteration and the scorer together
+jobs' load), and so is each compiled call inside it. Compiled, the act makes one call,
+``nmpc_act`` (``agents.nmpc.act_c``: parameters, start, every fourth period the candidates'
+scoring, the real-time iteration, the curve); its solve and its scorer are timed by calling
+``nmpc_rti`` and ``nmpc_score`` again, after the act and outside its time, on that act's own
+inputs (parameters, start, multipliers, candidates). Reported per agent and period: the
+act's CPU time, the compiled call's, the Python around it, the solve's, the scorer's
+(averaged over all periods) and the rest (the act minus the solve and the scorer: the
+Python work, the C call's parameter and curve assembly, and what the solve costs more
+inside the act than alone), with the rest as a fraction of the solver's work under both
+readings of "the solver call": the real-time iteration and the scorer together
 (``rest / (solve + scorer)``), or the real-time iteration alone with the scorer counted
 as overhead (``(rest + scorer) / solve``). Timed apart, as parts of the rest: the stall
 monitor's update (``agents.deadlock``) and the building of the infos an act's read
-triggers (the env's work: with the lazy infos, none unless a key outside
-``heatmon_env.info_lazy.QUICK_KEYS`` is read).
+triggers (the env's work: none unless a key outside ``heatmon_env.info_lazy.QUICK_KEYS``
+is read). Without the compiled act (the numpy path), the solve and the scorer are the
+calls the act makes.
 
 Run from the repository root::
 
@@ -37,8 +40,8 @@ import numpy as np
 
 import heatmon_env
 from agents.base import make_policy
-from agents.nmpc.warm_start import candidates
 from agents.nmpc.calls import BufferedCall
+from agents.nmpc.warm_start import candidates
 from heatmon_env.info_lazy import StepInfos
 
 RESULTS = "runs/bench/nmpc_act.json"

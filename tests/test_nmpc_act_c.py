@@ -70,7 +70,7 @@ def test_compiled_act_issues_the_numpy_paths_curves(case):
 
 
 def test_failed_compiled_solve_takes_the_fallback_from_the_same_start():
-    env, team, obs, infos = _team("single_uav", {}, 0.5, True)
+    _env, team, obs, infos = _team("single_uav", {}, 0.5, True)
     pol = next(iter(team.policies.values()))
     given = []
 
@@ -86,7 +86,7 @@ def test_failed_compiled_solve_takes_the_fallback_from_the_same_start():
     out = pol.act(obs[pol.agent], info)
     s = pol.stats()
     assert s.failures == 1 and s.status[-1] == "forced" and len(given) == 1
-    x0, p = given[0]
+    _x0, p = given[0]
     sl = pol.problem.formulation.slices
     assert np.isnan(p[sl["v0"]][0]) and p[sl["p0"]].tolist() == info["position"].tolist()
     prev = np.asarray(info["control_points"], float)[:, :3]

@@ -2,7 +2,8 @@
 
 The problem is built once per structure (:mod:`agents.nmpc.solvers`); each ``act`` only
 fills the parameters, picks the starting point (:mod:`agents.nmpc.warm_start`) and
-solves.
+solves; compiled, all three and the curve are one C call (:mod:`agents.nmpc.act_c`), with
+the same result.
 """
 
 from __future__ import annotations
@@ -300,7 +301,7 @@ class NMPCPolicy(FusedAct, SolverCalls, Policy):
             if fused:
                 x, lam_x, lam_g, ok, status, iters, x0, p = self._act_compiled(info, prev)
                 if ok:
-                    out = self._act_call.res[6].reshape(4, 3).copy()
+                    out = self._act_call.res[6].copy()  # the curve, row-major (4, 3)
                 else:  # the numpy path's fallback, from the same parameters and start
                     self._p[:] = p
                     p, x0 = self._p, x0.copy()
@@ -325,9 +326,7 @@ class NMPCPolicy(FusedAct, SolverCalls, Policy):
         except Exception as err:  # noqa: BLE001  (never crash a rollout)
             ok, status = False, f"exception: {err}"
         d = self._d
-        if ok and fused and status == "rti":
-            pass  # the curve came with the solve
-        elif ok:
+        if ok and not (fused and status == "rti"):  # else the curve came with the C call
             state = self._state
             if not self._state_in_p:
                 v = self._v
@@ -338,7 +337,7 @@ class NMPCPolicy(FusedAct, SolverCalls, Policy):
             nfix = self._fixed_w.shape[0]
             np.matmul(self._fixed_w, state, out=out[:nfix, :d])
             out[nfix:, :d] = x[: self._n_free].reshape(-1, d)
-        else:
+        elif not ok:
             self.failures += 1
             self._lam_x[:] = 0.0
             self._lam_g[:] = 0.0
