@@ -45,6 +45,8 @@ STATS_LEVELS = ("lean", "full")
 
 #: instance attributes that wrap the solve (tests, callers): the act then takes numpy's path
 _WRAPPED = frozenset({"call_solver", "_rti_compiled"})
+#: the methods of the numpy path the compiled act stands for
+_FUSED_PARTS = ("parameters", "initial_guess", "_rti_compiled", "_act_compiled")
 
 
 @register_policy("nmpc")
@@ -218,9 +220,11 @@ class NMPCPolicy(FusedAct, SolverCalls, Policy):
         # without it (interpreted, another solver) or when a subclass wraps call_solver
         direct = self._rti_fn and type(self).call_solver is SolverCalls.call_solver
         self._rti_call = self._call(self.problem, "rti") if direct else None
-        # compiled: the whole act in one C call (agents.nmpc.act_c), on its own buffers
+        # compiled: the whole act in one C call (agents.nmpc.act_c), on its own buffers,
+        # unless a subclass replaces a part of the numpy path it stands for
         self._act_call = None
-        if direct:
+        if direct and all(getattr(type(self), name) is getattr(NMPCPolicy, name)
+                          for name in _FUSED_PARTS):
             self._bind_act(self.problem, w.poi_xy, self.config.rti_iterations)
         self._reset_stats()
 
