@@ -220,6 +220,7 @@ class StepInfos:
                       env._invalid_actions.copy() if invalid else None,
                       env._safety_info())
         self._structured: dict[str, dict] | None = None
+        self._shared: tuple[Any, ...] | None = None  # the quick entries' common part
         self._arrays: dict[str, dict] | None = None
         # views with a state of their own (the network, the batteries) are read now
         self._view = view
@@ -259,14 +260,20 @@ class StepInfos:
         if self._arrays is not None:
             full = self._arrays[agent]
             return {k: full[k] for k in QUICK_KEYS}
-        t, _steps, p, v, th, xi, poi, active, cp = self._snap[:9]
+        p, v, th, xi, poi, cp = (self._snap[k] for k in (2, 3, 4, 5, 6, 8))
+        shared = self._shared
+        if shared is None:  # what every agent's entries are made of, converted once a step
+            idx = self._env._others_idx  # every other robot, scenario order
+            shared = self._shared = (array_value(self._snap[0]), array_value(self._snap[7]),
+                                     p[idx], cp[idx])
+        t, active, others_p, others_cp = shared
         j = self._env._index[agent]
-        others = self._env._others_idx[j]  # every other robot, scenario order
-        # as ArrayInfos converts them: floats and float arrays copied, the rest by array_value
-        out = {"t": array_value(t), "position": p[j].copy(), "velocity": v[j].copy(),
+        # as ArrayInfos converts them: each agent's own copy
+        out = {"t": t.copy(), "position": p[j].copy(), "velocity": v[j].copy(),
                "theta": np.array(float(th[j])), "xi": xi.copy(), "poi_xy": poi.copy(),
-               "poi_active": array_value(active), "control_points": cp[j].copy(),
-               "others_position": p[others], "others_control_points": cp[others]}
+               "poi_active": active.copy(), "control_points": cp[j].copy(),
+               "others_position": others_p[j].copy(),
+               "others_control_points": others_cp[j].copy()}
         return out
 
     def _build(self) -> dict[str, dict]:
