@@ -5,13 +5,12 @@ in process with the default NMPC (``rti``, lean statistics unless ``--stats full
 ``act`` is timed by the CPU time of its thread (``thread_time``, not disturbed by other
 jobs' load), and so is each compiled call inside it. Compiled, the act makes one call,
 ``nmpc_act`` (``agents.nmpc.act_c``: parameters, start, every fourth period the candidates'
-scoring, the real-time iteration, the curve); its solve and its scorer are timed by calling
-``nmpc_rti`` and ``nmpc_score`` again, after the act and outside its time, on that act's own
-inputs (parameters, start, multipliers, candidates). Reported per agent and period: the
+scoring, the real-time iteration, the curve), which times its real-time iteration (the
+solve) and its scoring (the scorer) by the thread's CPU clock when asked (its ``ctrl``
+input). Reported per agent and period: the
 act's CPU time, the compiled call's, the Python around it, the solve's, the scorer's
 (averaged over all periods) and the rest (the act minus the solve and the scorer: the
-Python work, the C call's parameter and curve assembly, and what the solve costs more
-inside the act than alone), with the rest as a fraction of the solver's work under both
+Python work and the C call's parameter, candidate and curve assembly), with the rest as a fraction of the solver's work under both
 readings of "the solver call": the real-time iteration and the scorer together
 (``rest / (solve + scorer)``), or the real-time iteration alone with the scorer counted
 as overhead (``(rest + scorer) / solve``). Timed apart, as parts of the rest: the stall
@@ -41,7 +40,7 @@ import numpy as np
 import heatmon_env
 from agents.base import make_policy
 from agents.nmpc.calls import BufferedCall
-from agents.nmpc.warm_start import candidates
+from agents.nmpc.warm_start import N_CANDIDATES
 from heatmon_env.info_lazy import StepInfos
 
 RESULTS = "runs/bench/nmpc_act.json"
@@ -111,22 +110,20 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
     base._array_infos = cpu_timed(convert)
     StepInfos._build = cpu_timed(build)
     fused = [pol for pol in pols if getattr(pol, "_act_call", None) is not None]
-    for pol in fused:  # the act's one compiled call (agents.nmpc.act_c)
+    for pol in fused:  # the act's one compiled call (agents.nmpc.act_c), its sub-calls timed
         pol._act_call = t = _Timed(pol._act_call)
+        t.args[9][N_CANDIDATES] = 1.0
         timed.append(t)
-    replay = {"solve": 0.0, "scorer": 0.0}
+    inner = np.zeros(2)  # the compiled act's real-time iteration and scoring, CPU [s]
     acts = 0.0
     periods = 0
     while env.agents:
-        before = {pol: (pol._lam_g.copy(), np.asarray(infos[pol.agent]["control_points"],
-                                                      float)[:, : pol._d].copy())
-                  for pol in fused}
         c = time.thread_time()
         actions = team.act(obs, infos)
         acts += time.thread_time() - c
         periods += 1
-        for pol, (lam_g0, prev) in before.items():  # outside the act's time
-            _replay(pol, lam_g0, prev, replay)
+        for pol in fused:
+            inner += pol._act_call.res[9]
         obs, _r, _te, _tr, infos = env.step(actions)
     base._array_infos, StepInfos._build = convert, build
     n = len(pols)
@@ -137,9 +134,9 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
         by["scorer" if name in ("nmpc_fg_map", "nmpc_score") else "terms" if "terms" in name
            else "act_call" if name == "nmpc_act" else "solve"] += t.total * per
     act_call = by["act_call"]
-    if fused:  # the compiled act's solve and scorer, each timed again on the same inputs
-        by["solve"] += replay["solve"] * per
-        by["scorer"] += replay["scorer"] * per
+    if fused:  # the compiled act's solve and scoring, timed inside it
+        by["solve"] += inner[0] * per
+        by["scorer"] += inner[1] * per
     solve, scorer, terms = by["solve"], by["scorer"], by["terms"]
     act = acts * per
     rest = act - solve - scorer - terms
@@ -155,34 +152,6 @@ def closed_loop(config: str, duration: float, stats: str, warmup: int = 20) -> d
             "rest_over_solve": rest / solve,
             "rest_without_monitor_over_solve": (rest - mon) / solve,
             "failures": sum(p.stats().failures for p in pols)}
-
-
-def _replay(pol, lam_g0: np.ndarray, prev: np.ndarray, replay: dict[str, float]) -> None:
-    """Time the real-time iteration and (when it scored) the scorer of the compiled act
-    just made, each called again on that act's own inputs (its parameters, start and
-    multipliers): the solver's share of the one compiled call."""
-    if pol._status[-1] != "rti":
-        return  # a fallback: its solver calls were timed as they ran
-    pr = pol.problem
-    res = pol._act_call.call.res
-    rti = pol._call(pr, "rti")
-    rti = getattr(rti, "call", rti)
-    rti.args[0][:] = res[5]
-    rti.args[1][:] = res[4]
-    rti.args[2][:] = lam_g0
-    rti.args[3][:] = pol._rti_iterations
-    c = time.thread_time()
-    rti()
-    replay["solve"] += time.thread_time() - c
-    if pol._warm_start.scores is not None:
-        score = pol._call(pr, "score")
-        score = getattr(score, "call", score)
-        st = pr.structure
-        candidates(st, pr.formulation, pol._warm_start.shift(st, prev), res[4], score.args[0])
-        score.args[1][:] = res[4]
-        c = time.thread_time()
-        score()
-        replay["scorer"] += time.thread_time() - c
 
 
 def main(argv: list[str] | None = None) -> int:

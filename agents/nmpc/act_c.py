@@ -26,10 +26,11 @@ Inputs: ``base[n_p]`` (the parameters' constant part), ``state[3 + 3 + d + 1]``
 (position, velocity, ``a0``, heading), ``cps[12]`` (the own last curve, row-major
 ``(4, 3)``), ``xi[m]``, ``w[m]`` (the escape's POI weights), ``active[m]``,
 ``poi[2m]``, ``others[12 n_others]`` (their curves, scenario order), ``lam_g0[n_g]``,
-``ctrl[2 + K - 2]`` (iterations, whether to score, the POI ranks). Outputs: ``x,
-lam_x, lam_g, info`` as ``nmpc_rti``, ``p[n_p]``, ``x0[n_x]``, ``out[12]`` (the four
-control points, row-major, for a successful solve), ``score[K]``, ``ok[1]`` (a QP
-solved and a finite solution).
+``ctrl[K + 1]`` (iterations, whether to score, the K - 2 POI ranks, whether to time the
+sub-calls). Outputs: ``x, lam_x, lam_g, info`` as ``nmpc_rti``, ``p[n_p]``, ``x0[n_x]``,
+``out[12]`` (the four control points, row-major, for a successful solve), ``score[K]``,
+``ok[1]`` (a QP solved and a finite solution), ``cpu[2]`` (when timed: the thread CPU
+seconds of the real-time iteration and of the scoring, else 0).
 """
 
 from __future__ import annotations
@@ -78,8 +79,10 @@ def act_c_source(st: ProblemStructure, form: Formulation, n_candidates: int) -> 
 
 
 _HEADER = r"""/* The NMPC's act in one call (agents.nmpc.act_c). */
+#define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <string.h>
+#include <time.h>
 
 #ifndef casadi_real
 #define casadi_real double
@@ -98,8 +101,8 @@ int nmpc_score_work(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
 
 _BODY = r"""
 #define A_IN 10
-#define A_OUT 9
-#define N_CTRL (NK)
+#define A_OUT 10
+#define N_CTRL (NK + 1)
 #define OWN_W (NK * NX + 4 * D)
 
 static casadi_int a_sizes[4];
@@ -123,6 +126,13 @@ static double dot_fma(const double* a, int sa, const double* b, int sb, int n) {
   return s;
 }
 
+/* the thread's CPU time [s], for the optional timing of the sub-calls */
+static double cpu_now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 static double clip(double v, int i) {
   if (isnan(v)) return v;
   v = v < A_LBX[i] ? A_LBX[i] : v;
@@ -136,10 +146,11 @@ CASADI_SYMBOL_EXPORT int nmpc_act(const casadi_real** arg, casadi_real** res, ca
   const double *base = arg[0], *state = arg[1], *cps = arg[2], *xi = arg[3], *pw = arg[4];
   const double *act = arg[5], *poi = arg[6], *oth = arg[7], *ctrl = arg[9];
   double *p = res[4], *x0 = res[5], *out = res[6], *xs, *shifted, prev[4 * D];
-  double iters[1];
-  int i, j, k, c, r, scored, flag, ok;
+  double iters[1], t0 = 0.0;
+  int i, j, k, c, r, scored, flag, ok, timed = ctrl[NK] != 0.0;
   (void)mem;
   a_work();
+  res[9][0] = res[9][1] = 0.0;
   xs = w + a_sizes[3];
   shifted = xs + NK * NX;
   for (k = 0; k < 4; ++k) for (c = 0; c < D; ++c) prev[k * D + c] = cps[k * 3 + c];
@@ -211,13 +222,17 @@ CASADI_SYMBOL_EXPORT int nmpc_act(const casadi_real** arg, casadi_real** res, ca
     for (; k < NK; ++k) memcpy(xs + k * NX, xs, sizeof(double) * NX);
     sarg[0] = xs; sarg[1] = p;
     sres[0] = x0; sres[1] = res[7];
+    if (timed) t0 = cpu_now();
     if (nmpc_score(sarg, sres, iw, w, 0)) return 1;
+    if (timed) res[9][1] = cpu_now() - t0;
   }
   /* the solve (agents.nmpc.rti) */
   iters[0] = ctrl[0];
   sarg[0] = x0; sarg[1] = p; sarg[2] = arg[8]; sarg[3] = iters;
   sres[0] = res[0]; sres[1] = res[1]; sres[2] = res[2]; sres[3] = res[3];
+  if (timed) t0 = cpu_now();
   if (nmpc_rti(sarg, sres, iw, w, 0)) return 1;
+  if (timed) res[9][0] = cpu_now() - t0;
   flag = (int)res[3][0];
   ok = flag == 1 || flag == 2;
   for (i = 0; ok && i < NX; ++i) ok = isfinite(res[0][i]);
@@ -251,6 +266,7 @@ static const casadi_int a_sp_x[3] = {NX, 1, 1};
 static const casadi_int a_sp_info[3] = {6, 1, 1};
 static const casadi_int a_sp_k[3] = {NK, 1, 1};
 static const casadi_int a_sp_1[3] = {1, 1, 1};
+static const casadi_int a_sp_2[3] = {2, 1, 1};
 
 CASADI_SYMBOL_EXPORT casadi_int nmpc_act_n_in(void) { return A_IN; }
 CASADI_SYMBOL_EXPORT casadi_int nmpc_act_n_out(void) { return A_OUT; }
@@ -261,7 +277,7 @@ CASADI_SYMBOL_EXPORT const char* nmpc_act_name_in(casadi_int i) {
 }
 CASADI_SYMBOL_EXPORT const char* nmpc_act_name_out(casadi_int i) {
   static const char* names[A_OUT] = {"x", "lam_x", "lam_g", "info", "p", "x0", "out",
-                                     "score", "ok"};
+                                     "score", "ok", "cpu"};
   return i >= 0 && i < A_OUT ? names[i] : 0;
 }
 CASADI_SYMBOL_EXPORT const casadi_int* nmpc_act_sparsity_in(casadi_int i) {
@@ -275,7 +291,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* nmpc_act_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: case 1: case 5: return a_sp_x; case 2: return a_sp_g; case 3: return a_sp_info;
     case 4: return a_sp_base; case 6: return a_sp_12; case 7: return a_sp_k;
-    case 8: return a_sp_1; default: return 0;
+    case 8: return a_sp_1; case 9: return a_sp_2; default: return 0;
   }
 }
 CASADI_SYMBOL_EXPORT int nmpc_act_work(casadi_int* sz_arg, casadi_int* sz_res,

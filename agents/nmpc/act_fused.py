@@ -57,6 +57,7 @@ class FusedAct:
         a[8][:] = 0.0
         a[9][:] = -1.0
         a[9][0] = float(iterations)
+        a[9][N_CANDIDATES] = 0.0  # no timing of the sub-calls (bench/nmpc_act.py sets it)
         self._lam_g = a[8]  # the solve's multipliers are the next call's input
         d = self._d
         self._act_a0 = a[1][6:6 + d]
@@ -96,10 +97,10 @@ class FusedAct:
             if active is not None:
                 h = h * active
             order = np.argsort(-(h * np.asarray(xi, float) ** 2))[: N_CANDIDATES - 2]
-            ctrl[2:] = -1.0
+            ctrl[2:N_CANDIDATES] = -1.0
             ctrl[2:2 + order.size] = order
         call()
-        x, lam_x, lam_g, out_info, p, x0, _out, score, ok = call.res
+        x, lam_x, lam_g, out_info, p, x0, _out, score, ok, _cpu = call.res
         ws.scores = score.copy() if scored else None
         flag = int(out_info[0])
         good = bool(ok[0])
