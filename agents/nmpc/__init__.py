@@ -13,7 +13,9 @@ own reference curve. The parts, in the order a problem is made:
   the JIT compile, and the process-wide cache of built problems;
 * :mod:`~agents.nmpc.warm_start` -- the initial-guess candidates and their scoring;
 * :mod:`~agents.nmpc.policy` -- :class:`NMPCPolicy`: the problem built once, each call
-  only updates parameters and warm starts.
+  only updates parameters and warm starts;
+* :mod:`~agents.nmpc.act_c`, :mod:`~agents.nmpc.score` -- compiled, the whole act (and the
+  warm start's scoring) as one C call, equal to the numpy path bit for bit.
 
 See ``docs/nmpc.md`` for the formulation as implemented.
 """
