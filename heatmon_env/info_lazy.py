@@ -9,6 +9,11 @@ copies; the dicts of :class:`heatmon_env.info.AgentInfo` (and their array view,
 when some agent's info is read. A copy (``dict(info)``, ``copy.copy``, ``pickle``) is a
 plain ``dict``.
 
+The entries a controller reads each period (:data:`QUICK_KEYS`, array view) are made
+together, and alone, on the first read of one of them (indexing, ``get``; ``in`` answers
+without making them) from the same snapshot, equal to what the whole build gives them;
+any other use makes the rest and keeps them.
+
 Until it is filled the dict holds one placeholder entry, so that C code which reads a
 dict's size before asking its ``items()`` (the ``json`` encoder does) sees a non-empty
 mapping and asks; every Python-level read fills it first and never sees the placeholder.
@@ -17,12 +22,20 @@ mapping and asks; every Python-level read fills it first and never sees the plac
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from functools import partial
 from typing import Any
 
-__all__ = ["LazyInfo"]
+import numpy as np
+
+from .info_arrays import array_value
+
+__all__ = ["QUICK_KEYS", "LazyInfo"]
 
 #: the placeholder key of an unfilled info (removed by the fill)
 _PENDING = "__heatmon_info_pending__"
+#: entries of the array view that a read makes alone (:meth:`StepInfos.quick`)
+QUICK_KEYS = frozenset({"t", "position", "velocity", "theta", "xi", "poi_xy", "poi_active",
+                        "control_points", "others_position", "others_control_points"})
 
 
 class LazyInfo(dict):
@@ -32,21 +45,43 @@ class LazyInfo(dict):
     ----------
     make : callable
         Returns the entries (a mapping); called at most once.
+    quick : callable, optional
+        ``quick()``: the entries of :data:`QUICK_KEYS` alone, as ``make()`` would give
+        them; the fill keeps them.
     """
 
-    __slots__ = ("_make",)
+    __slots__ = ("_make", "_quick")
 
-    def __init__(self, make: Callable[[], dict[str, Any]]) -> None:
+    def __init__(self, make: Callable[[], dict[str, Any]],
+                 quick: Callable[[str], Any] | None = None) -> None:
         super().__init__()
         self._make: Callable[[], dict[str, Any]] | None = make
+        self._quick = quick
         dict.__setitem__(self, _PENDING, None)
 
     def _fill(self) -> None:
         make = self._make
         if make is not None:
             self._make = None
+            made = make()
             dict.__delitem__(self, _PENDING)
-            dict.update(self, make())
+            if not dict.__len__(self):
+                dict.update(self, made)
+                return
+            # the entries made alone stay (a caller may hold them), in make()'s order
+            have = dict(dict.items(self))
+            dict.clear(self)
+            for k, v in made.items():
+                dict.__setitem__(self, k, have.get(k, v))
+
+    def _one(self, key: Any) -> Any:
+        """Entry ``key`` of :data:`QUICK_KEYS` of the unfilled info (the first such read
+        makes all of them, and only them)."""
+        try:
+            return dict.__getitem__(self, key)
+        except KeyError:
+            dict.update(self, self._quick())
+            return dict.__getitem__(self, key)
 
     @property
     def is_built(self) -> bool:
@@ -55,7 +90,10 @@ class LazyInfo(dict):
 
     # every read or write of the mapping fills it first
     def __getitem__(self, key: Any) -> Any:
-        self._fill()
+        if self._make is not None:
+            if self._quick is not None and key in QUICK_KEYS:
+                return self._one(key)
+            self._fill()
         return dict.__getitem__(self, key)
 
     def __setitem__(self, key: Any, value: Any) -> None:
@@ -67,6 +105,8 @@ class LazyInfo(dict):
         dict.__delitem__(self, key)
 
     def __contains__(self, key: object) -> bool:
+        if self._make is not None and self._quick is not None and key in QUICK_KEYS:
+            return True  # the array view always holds them
         self._fill()
         return dict.__contains__(self, key)
 
@@ -123,6 +163,8 @@ class LazyInfo(dict):
         return dict.items(self)
 
     def get(self, key: Any, default: Any = None) -> Any:
+        if self._make is not None and self._quick is not None and key in QUICK_KEYS:
+            return self._one(key)
         self._fill()
         return dict.get(self, key, default)
 
@@ -178,6 +220,7 @@ class StepInfos:
                       env._invalid_actions.copy() if invalid else None,
                       env._safety_info())
         self._structured: dict[str, dict] | None = None
+        self._shared: tuple[Any, ...] | None = None  # the quick entries' common part
         self._arrays: dict[str, dict] | None = None
         # views with a state of their own (the network, the batteries) are read now
         self._view = view
@@ -202,7 +245,36 @@ class StepInfos:
         view = self.structured if mode == "structured" else self.arrays
         if not self.lazy:
             return view()
-        return {ag: LazyInfo(lambda ag=ag: view()[ag]) for ag in self._agents}
+        if mode == "structured":
+            return {ag: LazyInfo(lambda ag=ag: view()[ag]) for ag in self._agents}
+        return {ag: LazyInfo(lambda ag=ag: view()[ag], partial(self.quick, ag))
+                for ag in self._agents}
+
+    def quick(self, agent: str) -> dict[str, Any]:
+        """The entries :data:`QUICK_KEYS` of ``agent``'s array view, made alone from the
+        snapshot as the whole view makes them (the view's own values once it is built).
+
+        Lazy infos only: the extensions then add no entry of these keys (the paper's
+        communication setting adds the messages' ages and ``xi_error``).
+        """
+        if self._arrays is not None:
+            full = self._arrays[agent]
+            return {k: full[k] for k in QUICK_KEYS}
+        p, v, th, xi, poi, cp = (self._snap[k] for k in (2, 3, 4, 5, 6, 8))
+        shared = self._shared
+        if shared is None:  # what every agent's entries are made of, converted once a step
+            idx = self._env._others_idx  # every other robot, scenario order
+            shared = self._shared = (array_value(self._snap[0]), array_value(self._snap[7]),
+                                     p[idx], cp[idx])
+        t, active, others_p, others_cp = shared
+        j = self._env._index[agent]
+        # as ArrayInfos converts them: each agent's own copy
+        out = {"t": t.copy(), "position": p[j].copy(), "velocity": v[j].copy(),
+               "theta": np.array(float(th[j])), "xi": xi.copy(), "poi_xy": poi.copy(),
+               "poi_active": active.copy(), "control_points": cp[j].copy(),
+               "others_position": others_p[j].copy(),
+               "others_control_points": others_cp[j].copy()}
+        return out
 
     def _build(self) -> dict[str, dict]:
         env = self._env

@@ -2,7 +2,8 @@
 
 The problem is built once per structure (:mod:`agents.nmpc.solvers`); each ``act`` only
 fills the parameters, picks the starting point (:mod:`agents.nmpc.warm_start`) and
-solves.
+solves; compiled, all three and the curve are one C call (:mod:`agents.nmpc.act_c`), with
+the same result.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from heatmon_env.scenario_solver import check_solver_options
 from ..base import Policy, SolverStats, register_policy
 from ..deadlock import DeadlockMonitor, deadlock_config, monitor_for, planned_heading
 from ..validation import validate_options
+from .act_fused import FusedAct
 from .calls import BufferedCall
 from .config import NMPCConfig, scenario_settings
 from .formulation import COST_TERMS, control_points
@@ -41,8 +43,14 @@ F = NDArray[np.float64]
 STATS_LEVELS = ("lean", "full")
 
 
+#: instance attributes that wrap the solve (tests, callers): the act then takes numpy's path
+_WRAPPED = frozenset({"call_solver", "_rti_compiled"})
+#: the methods of the numpy path the compiled act stands for
+_FUSED_PARTS = ("parameters", "initial_guess", "_rti_compiled", "_act_compiled")
+
+
 @register_policy("nmpc")
-class NMPCPolicy(SolverCalls, Policy):
+class NMPCPolicy(FusedAct, SolverCalls, Policy):
     """Decentralised Bezier NMPC for one agent (Pagano et al., Sec. III-E, IV).
 
     ## Model
@@ -189,6 +197,8 @@ class NMPCPolicy(SolverCalls, Policy):
         # views of the parameter buffer, filled in place by parameters()
         n_stage = 2 * st.n_f + 1
         self._p_others = p[sl["others"]].reshape(n_stage, st.n_others, 2)
+        # the same buffer, other-major: (n_others, n_stage, 2), the batched product's output
+        self._p_others_r = self._p_others.transpose(1, 0, 2) if st.n_others else None
         self._p_prev = p[sl["prev"]].reshape(st.n_f, st.d)
         self._v = {k: p[sl[k]] for k in ("p0", "v0", "a0", "theta0", "xi0", "h", "poi")}
         self._d, self._n_free, self._horizon = st.d, st.n_free, st.horizon
@@ -199,6 +209,10 @@ class NMPCPolicy(SolverCalls, Policy):
             np.eye(3)[0], np.eye(3)[1], st.horizon,
             np.eye(3)[2] if st.acc_continuity else None))  # c_k = W[k] . (p0, v0, a0)
         self._state = np.zeros((3, st.d))  # rows p0, v0, a0
+        # under (20) the rows are p's own p0, v0, a0 (adjacent in its layout): a view
+        self._state_in_p = st.acc_continuity and sl["p0"].start == 0 and sl["a0"].stop == 3 * st.d
+        if self._state_in_p:
+            self._state = p[: 3 * st.d].reshape(3, st.d)
         self._lam_x = np.zeros(form.lbx.size)
         self._lam_g = np.zeros(form.lbg.size)
         self._rti_iterations = np.array([float(self.config.rti_iterations)])
@@ -206,6 +220,12 @@ class NMPCPolicy(SolverCalls, Policy):
         # without it (interpreted, another solver) or when a subclass wraps call_solver
         direct = self._rti_fn and type(self).call_solver is SolverCalls.call_solver
         self._rti_call = self._call(self.problem, "rti") if direct else None
+        # compiled: the whole act in one C call (agents.nmpc.act_c), on its own buffers,
+        # unless a subclass replaces a part of the numpy path it stands for
+        self._act_call = None
+        if direct and all(getattr(type(self), name) is getattr(NMPCPolicy, name)
+                          for name in _FUSED_PARTS):
+            self._bind_act(self.problem, w.poi_xy, self.config.rti_iterations)
         self._reset_stats()
 
     # ------------------------------------------------------------------ act
@@ -230,12 +250,10 @@ class NMPCPolicy(SolverCalls, Policy):
             active = info.get("poi_active")
             if active is not None:
                 np.multiply(h, active, out=h)
-        p_others = self._p_others
-        if p_others.shape[1]:  # the others' curves, scenario order (either info view)
+        if self._p_others_r is not None:  # the others' curves, scenario order (either view)
             others = others_array(info, "control_points")
-            basis = pr.formulation.others_basis
-            for r in range(p_others.shape[1]):
-                np.matmul(basis, others[r, :, :2], out=p_others[:, r, :])
+            # one batched product, each other's the same BLAS call as alone
+            np.matmul(pr.formulation.others_basis, others[:, :, :2], out=self._p_others_r)
         if pr.structure.k_r > 0:
             np.matmul(pr.formulation.previous_basis, prev, out=self._p_prev)  # (17)
         return self._p, prev
@@ -245,7 +263,8 @@ class NMPCPolicy(SolverCalls, Policy):
         pr = self._problem()
         last_ok = not self._success or self._success[-1]
         scorer = self._call(pr, "scorer") if pr.functions else pr.scorer
-        return self._warm_start(pr.structure, pr.formulation, scorer, prev, p, last_ok)
+        return self._warm_start(pr.structure, pr.formulation, scorer, prev, p, last_ok,
+                                self._call(pr, "score") if pr.functions else None)
 
     def control_points(self, x: F, p: F) -> F:
         """The control points ``(4, d)`` of decision vector ``x`` under parameters ``p``."""
@@ -271,13 +290,26 @@ class NMPCPolicy(SolverCalls, Policy):
                                            self._h, priority=rank, poi_xy=poi_xy,
                                            intent=float(np.hypot(*heading)) / self._horizon,
                                            heading=heading)
-        p, prev = self.parameters(info)
-        x0 = self.initial_guess(prev, p)
         ok, status, iters = False, "exception", 0
         out = np.zeros((4, 3))
         x = lam_x = lam_g = None
+        # the compiled act, unless the solver calls are wrapped on this instance
+        fused = self._act_call is not None and not _WRAPPED & self.__dict__.keys()
+        if fused:
+            prev = np.asarray(info["control_points"], float)[:, : self._d]
+            p = x0 = None
+        else:
+            p, prev = self.parameters(info)
+            x0 = self.initial_guess(prev, p)
         try:
-            if self._rti_call is not None and "call_solver" not in self.__dict__:
+            if fused:
+                x, lam_x, lam_g, ok, status, iters, x0, p = self._act_compiled(info, prev)
+                if ok:
+                    out = self._act_call.res[6].copy()  # the curve, row-major (4, 3)
+                else:  # the numpy path's fallback, from the same parameters and start
+                    self._p[:] = p
+                    p, x0 = self._p, x0.copy()
+            elif self._rti_call is not None and "call_solver" not in self.__dict__:
                 # the compiled real-time iteration, without call_solver's dicts
                 x, lam_x, lam_g, ok, status, iters = self._rti_compiled(x0, p)
             if not ok:
@@ -298,17 +330,18 @@ class NMPCPolicy(SolverCalls, Policy):
         except Exception as err:  # noqa: BLE001  (never crash a rollout)
             ok, status = False, f"exception: {err}"
         d = self._d
-        if ok:
+        if ok and not (fused and status == "rti"):  # else the curve came with the C call
             state = self._state
-            v = self._v
-            state[0] = v["p0"]
-            state[1] = v["v0"]
-            if st.acc_continuity:
-                state[2] = v["a0"]
+            if not self._state_in_p:
+                v = self._v
+                state[0] = v["p0"]
+                state[1] = v["v0"]
+                if st.acc_continuity:
+                    state[2] = v["a0"]
             nfix = self._fixed_w.shape[0]
             np.matmul(self._fixed_w, state, out=out[:nfix, :d])
             out[nfix:, :d] = x[: self._n_free].reshape(-1, d)
-        else:
+        elif not ok:
             self.failures += 1
             self._lam_x[:] = 0.0
             self._lam_g[:] = 0.0
