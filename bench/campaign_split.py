@@ -43,6 +43,7 @@ from heatmon_env import vector
 from heatmon_env.robots import buffered
 from heatmon_env.scenario import load_scenario
 from heatmon_env.vector import batch as env_batch
+from heatmon_env.vector import lanes
 
 PIECES = ("nmpc RTI C", "nmpc scorer C", "nmpc Python", "ptf act", "env C", "env Python",
           "loop and recording", "set-up", "metrics and rows")
@@ -90,7 +91,8 @@ class _Timer:
                 self.scoring = False
 
         nmpc_batch.BatchNMPC._best_candidates = scoring
-        self.wrap(buffered.BufferedFunction, "__call__", "env C")
+        self.wrap(buffered.BufferedFunction, "__call__", "env C")  # mapped period, DAQP
+        self.wrap(lanes.Library, "__call__", "env C")  # the period kernel
         self.wrap(env_batch.BatchWorld, "step", "env step")
         self.wrap(nmpc_batch.BatchNMPC, "act", "nmpc act")
         self.wrap(ptf_batch.BatchPTF, "act", "ptf act")

@@ -49,7 +49,8 @@ def test_batched_rows_equal_per_run_rows():
             if a is None or b is None:
                 assert a is b, (task.run_id, col)
             else:
-                assert b == pytest.approx(a, rel=1e-9, abs=1e-9), (task.run_id, col, a, b)
+                # bit for bit: the batched kernel runs the scalar math (vector_math=False)
+                assert b == a or (b != b and a != a), (task.run_id, col, a, b)
         assert _stats_without_times(many) == _stats_without_times(one), task.run_id
         assert many.cpu_time > 0 and many.wall_time > 0
 
@@ -90,13 +91,13 @@ def test_campaign_batched_store_equals_per_run_store(tmp_path):
     a = cp.load_results(tmp_path / "one").set_index("run_id").sort_index()
     b = cp.load_results(tmp_path / "many").set_index("run_id").sort_index()
     assert list(a.index) == list(b.index)
-    np.testing.assert_allclose(b[list(cp.METRICS)].to_numpy(float),
-                               a[list(cp.METRICS)].to_numpy(float), rtol=1e-9, atol=1e-9)
+    # bit for bit (assert_array_equal takes NaN == NaN)
+    np.testing.assert_array_equal(b[list(cp.METRICS)].to_numpy(float),
+                                  a[list(cp.METRICS)].to_numpy(float))
     for col in EQUAL:  # counts and safety columns too; NULL where the per-run row has NULL
         assert (b[col].isna() == a[col].isna()).all(), col
-        np.testing.assert_allclose(b[col].dropna().to_numpy(float),
-                                   a[col].dropna().to_numpy(float), rtol=1e-9, atol=1e-9,
-                                   err_msg=col)
+        np.testing.assert_array_equal(b[col].dropna().to_numpy(float),
+                                      a[col].dropna().to_numpy(float), err_msg=col)
     # a rerun finds every run stored: nothing to do
     again = cp.run_campaign(design, tmp_path / "many", workers=0, progress=False,
                             analyze_at_end=False, batch=3)
@@ -150,3 +151,17 @@ def test_a_copy_that_turns_non_finite_is_run_by_itself(monkeypatch, what):
         assert row.error is None and np.isfinite(row.V) and np.isfinite(row.cost)
         assert row.cost == pytest.approx(one.cost, rel=1e-12)
         assert row.T_o == pytest.approx(one.T_o, rel=1e-12)
+
+
+def test_batched_ptf_rows_are_the_per_run_rows_bit_for_bit():
+    """20 s of the PTF on the campaign map: long enough that libmvec's vector exp/tanh would
+    move the cost's last bits; the campaign's batch runs the kernel's scalar math."""
+    design = _design(controllers=[{"name": "ptf", "policy": "ptf",
+                                   "kwargs": {"k": 100, "beta": 2.0885475648548275}}],
+                     M=[5], replicates=3, duration=20.0)
+    tasks = cp.build_tasks(design)
+    rows = run_batch(tasks)
+    for row, task in zip(rows, tasks):
+        one = cp.run_one(task)
+        assert row.error is None and one.error is None
+        assert (row.cost, row.T_o, row.V) == (one.cost, one.T_o, one.V), task.run_id

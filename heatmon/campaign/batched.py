@@ -146,7 +146,8 @@ def _simulate(tasks: list[CampaignTask]) -> tuple[list[_CopyTrajectory | None], 
     sc = load_scenario(task.scenario, duration=float(task.duration))
     pol = _batch_policy(task.policy, task.policy_kwargs)
     B = len(tasks)
-    env = BatchHeatMonitoringEnv(sc, B, pol.action_mode, backend="compiled")
+    # scalar math in the kernel: the per-run path's rows to the last bit, on every CPU
+    env = BatchHeatMonitoringEnv(sc, B, pol.action_mode, backend="compiled", vector_math=False)
     w = env.world
     # copy e drawn from its run's seed, as HeatMonitoringEnv.reset(seed=...) draws it
     w.reset(np.arange(B), [gymnasium.utils.seeding.np_random(t.seed)[0] for t in tasks])

@@ -68,6 +68,11 @@ class BatchWorld:
     kernel : bool
         Compiled backend, one thread: the period kernel (:mod:`.period_kernel`); False:
         the per-copy compiled period mapped over the copies.
+    vector_math : bool
+        The kernel with libmvec's vector ``exp``/``tanh``/``pow`` where they link (the
+        heats within ~1e-13 of the per-copy period, their last bits depending on the CPU's
+        vector width); False: the scalar functions lane by lane, the per-copy period and
+        the PettingZoo env to the last bit on every CPU (slower).
 
     Attributes
     ----------
@@ -88,7 +93,7 @@ class BatchWorld:
     """
 
     def __init__(self, scenario: Scenario, n_copies: int, backend: str = "auto",
-                 threads: int = 1, kernel: bool = True) -> None:
+                 threads: int = 1, kernel: bool = True, vector_math: bool = True) -> None:
         if n_copies < 1:
             raise ValueError(f"n_copies: must be >= 1, got {n_copies}")
         if backend not in BACKENDS:
@@ -145,7 +150,7 @@ class BatchWorld:
         if self.batch_ok and backend != "numpy":
             if threads < 1:
                 raise ValueError(f"threads: must be >= 1, got {threads}")
-            fn, why = compiled_batch(self.scalar, B, threads, kernel)
+            fn, why = compiled_batch(self.scalar, B, threads, kernel, vector_math)
             if fn is not None:
                 self._mapped = fn
                 self.compiled_form = "kernel" if isinstance(fn, PeriodKernel) else "mapped"

@@ -36,14 +36,16 @@ def compiled_period(world: World, opt: str = "-O2") -> tuple[ca.Function | None,
 
 
 def compiled_batch(world: World, n_copies: int, threads: int = 1, kernel: bool = True,
+                   vector_math: bool = True,
                    ) -> tuple[PeriodKernel | MappedPeriod | None, str | None]:
     """The compiled period of a batch: the kernel (``kernel`` and one thread; when it
     cannot be built, logged) or the mapped per-copy period; ``(None, reason)`` when
-    neither compiles."""
+    neither compiles. ``vector_math`` False: the kernel with the scalar math functions,
+    the per-copy period to the last bit on every CPU."""
     cc = find_compiler()
     if kernel and threads == 1 and cc is not None:
         try:
-            return PeriodKernel(world, n_copies, cc), None
+            return PeriodKernel(world, n_copies, cc, None if vector_math else False), None
         except (RuntimeError, NotImplementedError) as err:
             log.info("batched env: the per-copy compiled period (the kernel: %s)", err)
     fn, why = compiled_period(world)

@@ -45,6 +45,10 @@ class BatchHeatMonitoringEnv:
         is available, else numpy; the same results).
     threads : int
         Threads of the compiled backend.
+    vector_math : bool
+        The compiled kernel's vector math functions (fast; the heats within ~1e-13 of the
+        PettingZoo env's); False: bit for bit the PettingZoo env's trajectories
+        (:class:`BatchWorld`).
     **field_overrides
         Scenario fields to replace, as for :func:`heatmon_env.parallel_env`.
 
@@ -60,7 +64,7 @@ class BatchHeatMonitoringEnv:
 
     def __init__(self, config: Config, n_copies: int, action_mode: str = "bezier",
                  overrides: Mapping[str, Any] | None = None, *, backend: str = "auto",
-                 threads: int = 1, **field_overrides: Any) -> None:
+                 threads: int = 1, vector_math: bool = True, **field_overrides: Any) -> None:
         self.template = HeatMonitoringEnv(config, action_mode=action_mode, overrides=overrides,
                                           **field_overrides)
         pz = self.template
@@ -82,7 +86,8 @@ class BatchHeatMonitoringEnv:
             if pz.action_space(ag) != self.action_space:
                 raise ValueError(f"action_mode {action_mode!r}: the agents' action spaces"
                                  " differ; one set of parameters needs one space")
-        self.world = BatchWorld(self.scenario, n_copies, backend, threads)
+        self.world = BatchWorld(self.scenario, n_copies, backend, threads,
+                                vector_math=vector_math)
         self.n_copies, self.n_agents = self.world.B, self.world.n
         self.num_slots = self.n_copies * self.n_agents
         self._plus, self._minus = pz._obs_plus, pz._obs_minus
