@@ -13,6 +13,7 @@ records it).
 from __future__ import annotations
 
 import logging
+import platform
 
 import casadi as ca
 
@@ -28,6 +29,9 @@ __all__ = ["ConditionalFilter", "MappedPeriod", "compiled_batch", "compiled_peri
 
 log = logging.getLogger(__name__)
 
+#: ``platform.machine()`` names of the CPUs the period kernel is generated for
+X86_64 = ("x86_64", "AMD64")
+
 
 def compiled_period(world: World, opt: str = "-O2") -> tuple[ca.Function | None, str | None]:
     """:func:`heatmon_env.period_compiled.compiled_period` (compiling when not cached)."""
@@ -38,12 +42,13 @@ def compiled_period(world: World, opt: str = "-O2") -> tuple[ca.Function | None,
 def compiled_batch(world: World, n_copies: int, threads: int = 1, kernel: bool = True,
                    vector_math: bool = True,
                    ) -> tuple[PeriodKernel | MappedPeriod | None, str | None]:
-    """The compiled period of a batch: the kernel (``kernel`` and one thread; when it
+    """The compiled period of a batch: the kernel (``kernel``, one thread, x86-64; when it
     cannot be built, logged) or the mapped per-copy period; ``(None, reason)`` when
     neither compiles. ``vector_math`` False: the kernel with the scalar math functions,
     the per-copy period to the last bit on every CPU."""
     cc = find_compiler()
-    if kernel and threads == 1 and cc is not None:
+    # the kernel's vectors are x86-64's (SSE2 / AVX2 / AVX-512 chosen at run time)
+    if kernel and threads == 1 and cc is not None and platform.machine() in X86_64:
         try:
             return PeriodKernel(world, n_copies, cc, None if vector_math else False), None
         except (RuntimeError, NotImplementedError) as err:
