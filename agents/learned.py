@@ -36,7 +36,7 @@ from .base import Policy, register_policy
 from .rl.action_map import ActionMap
 from .rl.obs_normalization import OBS_NORMALIZATION, ObsNormalization
 from .rl.observation import POI_START, learner_view
-from .rl.tokens import TokenLayout, env_shape, sort_tokens_by_heat
+from .rl.tokens import TokenLayout, env_shape, heat_view
 from .validation import validate_options
 
 __all__ = ["LearnedPolicy", "ModelConfig", "UntrustedModelError"]
@@ -74,7 +74,8 @@ class ModelConfig(_Strict):
     The file holds more (the training settings under ``"train"``, the scenario, the
     measured throughput...), kept as written. ``set_layout`` marks a model of
     :mod:`agents.rl.family` (observations in a :class:`agents.rl.tokens.TokenLayout`;
-    ``policy`` ``"set"``: the set network, ``"mlp"``: the sorted MLP on that layout).
+    ``policy`` ``"set"``: the set network, ``"mlp"``: the sorted MLP on that layout, reading
+    only the ``top_k`` hottest POI tokens when ``top_k`` is given).
     """
 
     model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
@@ -93,6 +94,7 @@ class ModelConfig(_Strict):
     set_layout: SetLayoutConfig | None = None
     set_width: int | None = Field(default=None, ge=1)
     net_arch: list[Annotated[int, Field(ge=1)]] | None = None
+    top_k: int | None = Field(default=None, ge=1)
 
     @model_validator(mode="after")
     def _consistent(self) -> ModelConfig:
@@ -106,11 +108,17 @@ class ModelConfig(_Strict):
             if self.set_layout is None or (self.policy == "set") != (self.poi_order == "set"):
                 raise ValueError("set_layout: a set model needs set_layout and poi_order"
                                  " 'set' (a sorted MLP on the layout: poi_order 'heat')")
-            size = TokenLayout(self.set_layout.m_max, self.set_layout.n_max).size
+            lay = self.set_layout
+            if self.top_k is not None and (self.policy != "mlp" or self.top_k > lay.m_max):
+                raise ValueError(f"top_k: needs policy 'mlp' and must be in [1, {lay.m_max}]"
+                                 f" (set_layout.m_max), got {self.top_k}")
+            size = TokenLayout(self.top_k or lay.m_max, lay.n_max).size
             if self.observation_shape != [size]:
                 raise ValueError(f"observation_shape: must be [{size}] for set_layout"
                                  f" {self.set_layout.model_dump()}, got {self.observation_shape}")
             return self
+        if self.top_k is not None:
+            raise ValueError("top_k: needs set_layout (a family model's sorted MLP)")
         room = (self.observation_shape[0] - POI_START) // 3
         if self.poi_order == "heat" and not 1 <= self.n_pois <= room:
             raise ValueError(f"n_pois: must be in [1, {room}] with poi_order 'heat' for an"
@@ -366,7 +374,7 @@ class LearnedPolicy(Policy):
             m, n, mask = self._env_shape
             observation = self._layout.convert(observation, m, n, mask, time_feature=False)
             if cfg.get("poi_order") == "heat":
-                observation = sort_tokens_by_heat(observation, self._layout)
+                observation = heat_view(observation, self._layout, cfg.get("top_k"))
             return observation if self._norm is None else self._norm(observation)
         observation = learner_view(observation, time_feature=cfg.get("time_feature", True),
                                    poi_order=cfg.get("poi_order", "env"),

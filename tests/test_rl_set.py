@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from agents.rl.config import make_config, read_config
-from agents.rl.tokens import TokenLayout, env_shape, sort_tokens_by_heat
+from agents.rl.tokens import TokenLayout, env_shape, heat_view, sort_tokens_by_heat
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMPAIGN = str(ROOT / "configs" / "campaign_scenario.yaml")
@@ -112,6 +112,29 @@ def test_layout_reads_the_env_observation_and_its_event_mask():
         layout.convert(np.zeros(9 + 15), 5, 1)
 
 
+def test_the_top_k_view_keeps_the_hottest_pois_in_any_order():
+    rng = np.random.default_rng(3)
+    layout = TokenLayout(9, 2)
+    o = _tokens(rng, layout, 7, 2)
+    v = heat_view(o, layout, 5)
+    small = TokenLayout(5, 2)
+    assert v.shape == (5, small.size)
+    _, pois, mates = small.split(v)
+    _, src, src_mates = layout.split(o)
+    hottest = -np.sort(-np.where(src[..., 3] > 0.5, src[..., 2], -np.inf), axis=-1)[:, :5]
+    np.testing.assert_array_equal(pois[..., 2], hottest)  # the five hottest, hottest first
+    np.testing.assert_array_equal(mates, src_mates)  # own state and teammates kept
+    np.testing.assert_array_equal(v[:, :9], o[:, :9])
+    perm = rng.permutation(9)
+    shuffled = o.copy()
+    shuffled[:, 9:9 + 36] = src[:, perm].reshape(5, -1)
+    np.testing.assert_array_equal(heat_view(shuffled, layout, 5), v)  # order of POIs: none
+    few = heat_view(_tokens(rng, layout, 3, 2), layout, 5)  # M < K: padding tokens
+    np.testing.assert_array_equal(small.split(few)[1][..., 3], [[1, 1, 1, 0, 0]] * 5)
+    with pytest.raises(ValueError, match=r"top_k: must be an integer in \[1, 9\]"):
+        heat_view(o, layout, 10)
+
+
 # ------------------------------------------------------------------ TrainConfig
 @pytest.mark.parametrize(("settings", "says"), [
     ({"gamma": float("nan")}, "gamma: must be a finite number in (0, 1], got nan"),
@@ -122,6 +145,9 @@ def test_layout_reads_the_env_observation_and_its_event_mask():
     ({"family": {"cpu_limit": -5}}, "family.cpu_limit: must be a finite number > 0 [s], got -5"),
     ({"policy": "set", "algo": "sac"}, ("policy: the set network and family training need algo"
                                        " 'ppo', the batched env and action_mode 'velocity'")),
+    ({"policy": "set", "family": {"top_k": 5}},
+     "family.top_k: needs policy 'mlp' (the sorted view), got policy 'set'"),
+    ({"policy": "mlp", "family": {"top_k": 0}}, "family.top_k: must be an integer >= 1, got 0"),
 ])
 def test_a_bad_setting_is_one_line_naming_field_and_range(settings, says):
     with pytest.raises(ValueError) as err:
@@ -180,3 +206,33 @@ def test_a_family_model_deploys_at_any_m_it_holds(tmp_path):
     assert all(np.isfinite(costs)) and costs[0] < costs[2]  # more POIs, more heat
     with pytest.raises(ValueError, match="at most 4 and 1"):
         simulate(CAMPAIGN, f"learned:{out}", duration=0.5, seed=1, **{"pois.random.count": 5})
+
+
+def test_a_top_k_family_model_deploys_at_every_m_it_holds(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from agents.learned import LearnedPolicy
+    from agents.rl.train import train
+    from heatmon.rollout import simulate
+
+    out = tmp_path / "topk"
+    train(CAMPAIGN, "ppo", 64, 0, out, policy="mlp", n_steps=8, batch_size=16,
+          overrides={"duration": 0.5}, action_hold=1, progress_bar=False,
+          family={"counts": [2, 5], "eval_counts": [3], "copies": 2, "eval_episodes": 1,
+                  "eval_every": 10**6, "top_k": 3}, net_arch=[8])
+    meta = json.loads((out / "train_config.json").read_text())
+    assert (meta["top_k"], meta["set_layout"], meta["observation_shape"]) == (
+        3, {"m_max": 5, "n_max": 1}, [9 + 4 * 3])
+    costs = [float(np.sum(simulate(CAMPAIGN, f"learned:{out}", duration=0.5, seed=1,
+                                   **{"pois.random.count": m}).cost)) for m in (2, 4, 5)]
+    assert all(np.isfinite(costs)) and costs[0] < costs[2]  # more POIs, more heat
+    pol = LearnedPolicy(out)
+    obs = np.random.default_rng(0).uniform(0, 5, (4, 9 + 3 * 4)).astype(np.float32)
+    a = pol.batch_actions(obs, 4, 1)
+    b = pol.batch_actions(obs[:, np.r_[0:9, 12:21, 9:12]], 4, 1)  # two POIs swapped
+    np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="at most 5 and 1"):
+        simulate(CAMPAIGN, f"learned:{out}", duration=0.5, seed=1, **{"pois.random.count": 6})
+    bad = dict(meta, top_k=6)
+    (out / "train_config.json").write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match=r"top_k: needs policy 'mlp' and must be in \[1, 5\]"):
+        LearnedPolicy(out)

@@ -85,7 +85,8 @@ class FamilyConfig(_Strict):
     (packaged names, files or mappings; same team size as the main scenario) trained on
     beside the counts, ``copies`` copies each, and part of the model selection;
     ``eval_duration`` [s]: the length of the model-selection episodes (default: each
-    scenario's own).
+    scenario's own); ``top_k``: the sorted MLP reads only the ``top_k`` hottest POI tokens
+    (:func:`agents.rl.tokens.heat_view`; ``policy="mlp"`` only).
     """
 
     counts: Counts = [3, 4, 5, 6, 7, 8, 9]
@@ -98,6 +99,7 @@ class FamilyConfig(_Strict):
     width: Count1 = 64
     extra: list[str | dict[str, Any]] = []
     eval_duration: Seconds | None = None
+    top_k: Count1 | None = None
 
 
 class TrainConfig(_Strict):
@@ -161,6 +163,9 @@ class TrainConfig(_Strict):
                 self.algo != "ppo" or not self.vector or self.action_mode != "velocity"):
             raise ValueError("policy: the set network and family training need algo 'ppo',"
                              " the batched env and action_mode 'velocity'")
+        if self.family is not None and self.family.top_k is not None and self.policy != "mlp":
+            raise ValueError(f"family.top_k: needs policy 'mlp' (the sorted view), got policy"
+                             f" {self.policy!r}")
         return self
 
 

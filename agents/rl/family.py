@@ -4,8 +4,9 @@
 :class:`agents.rl.mixed.MixedSetVecEnv` (one batched env per POI count, every
 observation in one :class:`~agents.rl.tokens.TokenLayout`), with either the
 permutation-invariant :class:`~agents.rl.set_policy.SetExtractor` (``policy="set"``) or
-an MLP over the same layout with the POI tokens hottest first (``policy="mlp"``, the
-baseline; its entries standardised by ``VecNormalize``). Every ``eval_every`` decisions
+an MLP over the same layout with the POI tokens hottest first (``policy="mlp"``; its
+entries standardised by ``VecNormalize``; ``top_k``: only the ``top_k`` hottest tokens,
+:func:`agents.rl.tokens.heat_view`). Every ``eval_every`` decisions
 it measures the held-out heat cost on full-length episodes at each evaluation M (seeds
 ``seed + 30_000 + 100 M ..``, never used in training) and keeps the model of the lowest
 geometric mean over the M (``best/``). The budget is CPU time of this process
@@ -30,7 +31,7 @@ from .heat_eval import heat_cost
 from .obs_normalization import OBS_NORMALIZATION, ObsNormalization
 from .run_support import process_state, save_curve, save_model
 from .set_policy import set_policy_kwargs
-from .tokens import TokenLayout, sort_tokens_by_heat
+from .tokens import TokenLayout, heat_view
 
 __all__ = ["family_curve", "family_heat_cost", "train_family", "train_from_family_config"]
 
@@ -41,7 +42,8 @@ SELECTION_SEED = 30_000
 def family_heat_cost(predict: Any, config: Any, m: int | None, layout: TokenLayout, n: int,
                      seed: int, *, action_hold: int, policy: str,
                      norm: ObsNormalization | None = None, duration: float | None = None,
-                     overrides: dict[str, Any] | None = None) -> np.ndarray:
+                     overrides: dict[str, Any] | None = None,
+                     top_k: int | None = None) -> np.ndarray:
     """Heat cost of ``n`` episodes (copies seeded ``seed + e``) at POI count ``m``
     (``None``: the scenario's own POIs)."""
     ov = dict(overrides or {})
@@ -53,7 +55,7 @@ def family_heat_cost(predict: Any, config: Any, m: int | None, layout: TokenLayo
     def act(obs: np.ndarray) -> np.ndarray:
         o = layout.convert(obs, m, n_agents, False, time_feature=False)
         if policy == "mlp":
-            o = sort_tokens_by_heat(o, layout)
+            o = heat_view(o, layout, top_k)
         if norm is not None:
             o = norm(o)
         return predict(o)
@@ -96,12 +98,14 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
                  overrides: dict[str, Any] | None = None, torch_threads: int = 1,
                  wall_limit_s: float | None = None, stop: Any = None,
                  meta_extra: dict[str, Any] | None = None, extra: list[Any] | None = None,
-                 eval_duration: float | None = None) -> dict[str, Any]:
+                 eval_duration: float | None = None,
+                 top_k: int | None = None) -> dict[str, Any]:
     """Train, save ``model.zip`` (the best by held-out cost) and ``train_config.json``.
 
     ``extra``: scenarios with their own POIs trained on beside the counts (``copies``
     each) and part of the model selection; ``eval_duration``: the length [s] of the
-    selection episodes (default: each scenario's). Returns the metadata written
+    selection episodes (default: each scenario's); ``top_k`` (``policy="mlp"`` only): the
+    MLP reads the ``top_k`` hottest POI tokens. Returns the metadata written
     (``train_config.json`` holds it plus ``meta_extra``).
     """
     from stable_baselines3 import PPO
@@ -118,9 +122,11 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
     n_agents = max([len(probe.agent_names)] + [len(x.agent_names) for x in extras])
     layout = TokenLayout(max([*counts, *eval_counts] + [x.poi_slots for x in extras]), n_agents)
     order = "set" if policy == "set" else "heat"
+    if top_k is not None and policy != "mlp":
+        raise ValueError(f"top_k: needs policy 'mlp' (the sorted view), got policy {policy!r}")
     venv = make_family_vec_env(config, counts, copies, layout, action_hold=action_hold,
                                poi_order=order, overrides=ov, extra=extras,
-                               duration=float(duration))
+                               duration=float(duration), top_k=top_k)
     # model selection: every evaluation M of the main scenario, then each extra scenario
     selection: list[tuple[str, Any, int | None, dict[str, Any]]] = (
         [(str(m), config, int(m), ov) for m in eval_counts]
@@ -150,7 +156,7 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
                 c = family_heat_cost(predict, sc, m, layout, eval_episodes,
                                      seed + SELECTION_SEED + 100 * (m or 0),
                                      action_hold=action_hold, policy=policy, norm=norm,
-                                     overrides=sov, duration=eval_duration)
+                                     overrides=sov, duration=eval_duration, top_k=top_k)
                 log["costs"][key].append(float(c.mean()))
                 means.append(float(c.mean()))
             geo = float(np.exp(np.mean(np.log(means))))
@@ -199,7 +205,8 @@ def train_family(config: Any, out: str | Path, *, counts: list[int], eval_counts
     meta = {
         "algo": "ppo", "action_mode": "velocity", "policy": policy,
         "set_layout": layout.to_dict(), "set_width": int(width) if policy == "set" else None,
-        "observation_shape": [layout.size], "net_arch": arch, "action_maps": maps,
+        "observation_shape": [int(venv.observation_space.shape[0])], "net_arch": arch,
+        "top_k": None if top_k is None else int(top_k), "action_maps": maps,
         "agents": list(maps),
         "norm_obs": policy == "mlp", "action_hold": int(action_hold), "time_feature": False,
         "poi_order": "set" if policy == "set" else "heat", "family_counts": list(counts),
@@ -246,5 +253,5 @@ def train_from_family_config(cfg: Any, stop: Any = None) -> Path:
                  eval_episodes=fam.eval_episodes, torch_threads=cfg.torch_threads,
                  wall_limit_s=cfg.time_limit, stop=stop,
                  meta_extra={"train": record}, extra=extras or None,
-                 eval_duration=fam.eval_duration)
+                 eval_duration=fam.eval_duration, top_k=fam.top_k)
     return Path(cfg.out)

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from .tokens import TokenLayout, env_shape, sort_tokens_by_heat
+from .tokens import TokenLayout, env_shape, heat_view
 
 __all__ = ["MixedSetVecEnv", "make_family_vec_env"]
 
@@ -35,13 +35,20 @@ class MixedSetVecEnv(VecEnv):
     time_feature : bool
         Keep ``t / T`` (False: set to 0, as the family's episodes differ in length).
     poi_order : {"set", "heat"}
-        ``"heat"``: the POI tokens hottest first (the sorted-MLP baseline).
+        ``"heat"``: the POI tokens hottest first (the sorted MLP).
+    top_k : int, optional
+        With ``poi_order="heat"``: only the ``top_k`` hottest POI tokens
+        (:func:`agents.rl.tokens.heat_view`; observations in ``TokenLayout(top_k, n_max)``).
     """
 
     def __init__(self, venvs: Sequence[VecEnv], layout: TokenLayout, time_feature: bool = False,
-                 poi_order: str = "set") -> None:
+                 poi_order: str = "set", top_k: int | None = None) -> None:
         if poi_order not in ("set", "heat"):
             raise ValueError(f"poi_order: must be 'set' or 'heat', got {poi_order!r}")
+        if top_k is not None and (poi_order != "heat" or not 1 <= int(top_k) <= layout.m_max):
+            raise ValueError(f"top_k: needs poi_order 'heat' and must be in [1,"
+                             f" {layout.m_max}], got {top_k!r}")
+        self.top_k = None if top_k is None else int(top_k)
         self.venvs = list(venvs)
         if not self.venvs:
             raise ValueError("venvs: give at least one member")
@@ -52,14 +59,15 @@ class MixedSetVecEnv(VecEnv):
             self._shape.append((m, n, env_shape(v.observation_space.shape[0], m, n)))
         self._bounds = np.cumsum([0] + [v.num_envs for v in self.venvs])
         self._copies = np.cumsum([0] + [v.batch.n_copies for v in self.venvs])
-        box = spaces.Box(-np.inf, np.inf, (layout.size,), np.float32)
+        size = layout.size if top_k is None else TokenLayout(int(top_k), layout.n_max).size
+        box = spaces.Box(-np.inf, np.inf, (size,), np.float32)
         super().__init__(int(self._bounds[-1]), box, self.venvs[0].action_space)
         self._actions: np.ndarray | None = None
 
     def _convert(self, k: int, obs: np.ndarray) -> np.ndarray:
         m, n, mask = self._shape[k]
         o = self.layout.convert(obs, m, n, mask, time_feature=self.time_feature)
-        return sort_tokens_by_heat(o, self.layout) if self.poi_order == "heat" else o
+        return heat_view(o, self.layout, self.top_k) if self.poi_order == "heat" else o
 
     def reset(self) -> np.ndarray:
         return np.concatenate([self._convert(k, v.reset()) for k, v in enumerate(self.venvs)])
@@ -123,10 +131,11 @@ def make_family_vec_env(config: Any, counts: Sequence[int], copies: int, layout:
                         *, action_mode: str = "velocity", action_hold: int = 1,
                         poi_order: str = "set", overrides: dict[str, Any] | None = None,
                         monitor: bool = True, extra: Sequence[Any] = (),
-                        duration: float | None = None) -> VecEnv:
+                        duration: float | None = None, top_k: int | None = None) -> VecEnv:
     """One member per POI count in ``counts`` (``pois.random.count``), ``copies`` copies
     each, then one per scenario of ``extra`` (its own POIs; only ``duration`` [s]
-    overridden), as a :class:`MixedSetVecEnv` (in ``VecMonitor``)."""
+    overridden), as a :class:`MixedSetVecEnv` (in ``VecMonitor``; ``top_k``: its
+    argument)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     import heatmon_env
@@ -142,5 +151,6 @@ def make_family_vec_env(config: Any, counts: Sequence[int], copies: int, layout:
         members.append(NormalizedActionVecEnv(
             heatmon_env.vector_env(sc, int(copies), action_mode=action_mode),
             action_hold=action_hold))
-    venv: VecEnv = MixedSetVecEnv(members, layout, time_feature=False, poi_order=poi_order)
+    venv: VecEnv = MixedSetVecEnv(members, layout, time_feature=False, poi_order=poi_order,
+                                  top_k=top_k)
     return VecMonitor(venv) if monitor else venv

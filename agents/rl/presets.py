@@ -16,6 +16,11 @@ observation and reward normalisation, and the model of the lowest mean heat cost
 on 50 s episodes, gamma = 0.98, PPO rollouts of 32 decisions per slot, minibatch 1024,
 5 epochs, heads of 128 x 128, 30 min of CPU, the model of the lowest held-out cost
 (geometric mean over M = 5, 7, 9, 4 episodes each, every 150 k decisions) kept.
+``family_topk``: the same family and budget, read by the sorted MLP on the five hottest
+POI tokens (:func:`agents.rl.tokens.heat_view`, ``top_k = 5``; ``VecNormalize`` on the
+entries), minibatch 512 and 10 epochs (70 gradient steps per rollout of 3,584 decisions,
+about the rate per decision of the ``campaign`` preset), the model selection on 6 episodes
+per M every 250 k decisions.
 ``team``: one shared policy for a three-UAV team (``scripts/rl_team.py`` gives the
 scenario: the campaign map with the V-C robots): the sorted MLP on the token layout
 (teammates as tokens, each UAV its own observation), random POIs at M = 5, 7, 9 and
@@ -47,6 +52,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "family": {"counts": [3, 4, 5, 6, 7, 8, 9], "eval_counts": [5, 7, 9], "copies": 16,
                    "cpu_limit": 1800.0, "eval_every": 150_000, "eval_episodes": 4,
                    "n_epochs": 5, "width": 64},
+    },
+    "family_topk": {
+        "policy": "mlp", "action_hold": 5, "duration": 50.0, "gamma": 0.98,
+        "net_arch": [128, 128], "n_steps": 32, "batch_size": 512, "keep": "best",
+        "family": {"counts": [3, 4, 5, 6, 7, 8, 9], "eval_counts": [5, 7, 9], "copies": 16,
+                   "cpu_limit": 1800.0, "eval_every": 250_000, "eval_episodes": 6,
+                   "n_epochs": 10, "width": 64, "top_k": 5},
     },
     "team": {
         "policy": "mlp", "action_hold": 5, "duration": 30.0, "gamma": 0.98,

@@ -11,8 +11,10 @@ and ``n_max`` agents: the 9 own entries, then ``m_max`` POI tokens ``[dx, dy, xi
 present]`` and ``n_max - 1`` teammate tokens ``[15 entries, present]``; a token that is no
 POI (padding, or a POI the event mask switches off) or no teammate has ``present = 0`` and
 zeros elsewhere. :class:`agents.rl.set_policy.SetExtractor` reads it as two sets, so the
-network is the same for every M and N; the sorted MLP baseline reads the same layout with
-the POI tokens hottest first (:func:`sort_tokens_by_heat`).
+network is the same for every M and N; the sorted MLP reads the same layout with the POI
+tokens hottest first (:func:`sort_tokens_by_heat`), all ``m_max`` of them or only the
+``top_k`` hottest (:func:`heat_view`: a fixed input for every M, the coldest POIs left out
+when M > ``top_k``, padding tokens when M < ``top_k``).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from numpy.typing import NDArray
 
 from .observation import POI_START, TIME_FEATURE_INDEX
 
-__all__ = ["MATE_WIDTH", "POI_WIDTH", "SELF_WIDTH", "TokenLayout", "env_shape",
+__all__ = ["MATE_WIDTH", "POI_WIDTH", "SELF_WIDTH", "TokenLayout", "env_shape", "heat_view",
            "sort_tokens_by_heat"]
 
 SELF_WIDTH = POI_START  # [p, v, cos, sin, t / T]
@@ -124,3 +126,19 @@ def sort_tokens_by_heat(obs: Any, layout: TokenLayout) -> NDArray[np.float32]:
     o[..., SELF_WIDTH:SELF_WIDTH + POI_WIDTH * layout.m_max] = pois.reshape(
         o.shape[:-1] + (-1,))
     return o
+
+
+def heat_view(obs: Any, layout: TokenLayout, top_k: int | None = None) -> NDArray[np.float32]:
+    """The sorted-MLP view of observations in ``layout``: the POI tokens hottest first
+    (:func:`sort_tokens_by_heat`), then, with ``top_k``, only the ``top_k`` first kept (the
+    result is in ``TokenLayout(top_k, layout.n_max)``; sorting before truncating makes it
+    permutation-invariant in the POIs)."""
+    o = sort_tokens_by_heat(obs, layout)
+    if top_k is None:
+        return o
+    k = int(top_k)
+    if not 1 <= k <= layout.m_max:
+        raise ValueError(f"top_k: must be an integer in [1, {layout.m_max}] (the layout's"
+                         f" m_max), got {top_k!r}")
+    a, b = SELF_WIDTH + POI_WIDTH * k, SELF_WIDTH + POI_WIDTH * layout.m_max
+    return np.concatenate([o[..., :a], o[..., b:]], axis=-1)
