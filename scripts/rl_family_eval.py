@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python scripts/rl_family_eval.py --model models/ppo_family_set [--M 5 7 9]
+    .venv/bin/python scripts/rl_family_eval.py --model models/ppo_family_topk [--M 5 7 9]
         [--replicates 30] [--json FILE] [--nmpc-results docs/results/sec7_campaign]
 
 Replicate ``r`` of level ``M`` is the campaign's scenario ``paired_seed(7, M, r)``
