@@ -236,3 +236,21 @@ def test_a_top_k_family_model_deploys_at_every_m_it_holds(tmp_path):
     (out / "train_config.json").write_text(json.dumps(bad))
     with pytest.raises(ValueError, match=r"top_k: needs policy 'mlp' and must be in \[1, 5\]"):
         LearnedPolicy(out)
+
+
+def test_the_shipped_family_model_acts_at_every_m_and_refuses_ten():
+    pytest.importorskip("stable_baselines3")
+    from agents.learned import LearnedPolicy
+    from heatmon.rollout import simulate
+
+    model = ROOT / "models" / "ppo_family"
+    pol = LearnedPolicy(model)
+    assert (pol.train_config["policy"], pol.train_config["set_layout"]) == (
+        "set", {"m_max": 9, "n_max": 1})
+    assert pol.train_config["cpu_time_s"] <= 1800 + 60  # trained within the 30 min budget
+    for m in (3, 6, 9):
+        cost = float(np.sum(simulate(CAMPAIGN, f"learned:{model}", duration=1.0, seed=2,
+                                     **{"pois.random.count": m}).cost))
+        assert np.isfinite(cost) and cost > 0
+    with pytest.raises(ValueError, match="at most 9 and 1"):
+        simulate(CAMPAIGN, f"learned:{model}", duration=0.5, seed=1, **{"pois.random.count": 10})
