@@ -6,11 +6,12 @@ changed:
 
 - ``topk``: the sorted MLP on the five hottest POI tokens (the preset itself, the run of
   ``models/ppo_family_topk``);
-- ``set``: the set network (:mod:`agents.rl.set_policy`) on all the POI tokens.
+- ``set``: the set network (:mod:`agents.rl.set_policy`) on all the POI tokens (the run of
+  ``models/ppo_family``, 600 s of CPU).
 
 Usage::
 
-    python scripts/rl_family_ablation.py --arm set --out runs/family_set --cpu-limit 1800
+    python scripts/rl_family_ablation.py --arm set --out models/ppo_family --cpu-limit 600
 
 The arms compare at equal CPU time of the training process: the held-out curve of each
 (``train_config.json["heat_eval"]``, with the CPU seconds of every evaluation) and the
