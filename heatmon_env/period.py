@@ -91,7 +91,7 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
 
 
 def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
-                   sym: type = ca.SX) -> ca.Function:
+                   sym: type = ca.SX, qp=None) -> ca.Function:
     """One physics step of a team of UAVs as a CasADi function.
 
     The reference (1) from Bernstein weights, the tracker (27), the safety filter
@@ -107,7 +107,10 @@ def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
         :meth:`SafetyFilter.symbolic_filter`; ``w`` holds the Bernstein weights of
         ``p^d, p_dot^d, p_ddot^d`` at the step's instant, control point i of robot j is
         ``control_points[3 i:3 i + 3, j]``. ``sym=casadi.MX`` builds it from MX symbols
-        (for a ``safety`` whose ``symbolic_filter`` takes MX).
+        (for a ``safety`` whose ``symbolic_filter`` takes MX). ``qp`` (with the safety
+        layer): stands for the robots' exact parts (``qp(e, dim, n_rows, args)`` gives
+        symbols, listed in ``qp.inputs``, which become inputs after ``w``); it is given the
+        step's inputs by ``qp.bind([p, v, control_points, w])``.
     """
     n = team.n
     use_safety = safety is not None and safety.n_var > 0
@@ -124,7 +127,8 @@ def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
     if use_safety:  # (22)-(25)
         x_nom = ca.vertcat(*[u[:, j] for j in safety.robots])
         x, ok, h, solve, ch = safety.symbolic_filter(
-            [p[:, j] for j in range(n)], [v[:, j] for j in range(n)], x_nom)
+            [p[:, j] for j in range(n)], [v[:, j] for j in range(n)], x_nom,
+            **({"qp": qp} if qp is not None else {}))
         cols = [u[:, j] for j in range(n)]
         for e, j in enumerate(safety.robots):
             cols[j] = x[3 * e:3 * e + 3]
@@ -133,7 +137,11 @@ def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
     u = saturate(u, ca.DM(np.repeat(team.limits.a_max[None, :], 3, axis=0)))  # (25)
     p1, v1, mid = double_integrator(p, v, u, dt)  # (26)
     outs = ca.cse([p1, v1, mid[:2, :]] + extra)  # common subexpressions of the candidates
-    return ca.Function("uav_physics_step", [p, v, cps, wb], outs)
+    split = []
+    if qp is not None and use_safety:
+        qp.bind([p, v, cps, wb])
+        split = list(qp.inputs)
+    return ca.Function("uav_physics_step", [p, v, cps, wb] + split, outs)
 
 
 def build_uav_period(team: Team, m: int, n_sub: int, dt: float, horizon: float,
@@ -215,7 +223,8 @@ def _physics_step_body(step: ca.Function, n: int, monitor: Monitor | None,
     w = sym.sym("w", 12)
     P, V = ca.reshape(x[:3 * n], 3, n), ca.reshape(x[3 * n:6 * n], 3, n)
     CP = ca.reshape(x[6 * n:18 * n], 12, n)
-    r = step(P, V, CP, w)
+    extra = [sym.sym(f"q{i}", step.sparsity_in(i)) for i in range(4, step.n_in())]
+    r = step(P, V, CP, w, *extra)  # extra: a split step's parts of the QP (period_kernel)
     P1, V1 = r[0], r[1]
     new = []
     if monitor is not None:
@@ -234,7 +243,8 @@ def _physics_step_body(step: ca.Function, n: int, monitor: Monitor | None,
         else:
             parts.append(prev * v)
     x1 = ca.vertcat(ca.vec(P1), ca.vec(V1), x[6 * n:18 * n], *parts)
-    return ca.Function("uav_physics_step_acc", [x, w], [x1, ca.horzcat(r[2], P1[:2, :])]), acc
+    return ca.Function("uav_physics_step_acc", [x, w] + extra,
+                       [x1, ca.horzcat(r[2], P1[:2, :])]), acc
 
 
 def reference_weights(n_sub: int, dt: float, horizon: float) -> tuple[F, F, F]:

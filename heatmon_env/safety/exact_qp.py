@@ -23,11 +23,11 @@ import numpy as np
 
 from .rows import BarrierRows
 
-__all__ = ["local_solution"]
+__all__ = ["first_candidate", "local_solution"]
 
 
 def local_solution(table: BarrierRows, e: int, A: ca.SX, b: ca.SX,
-                   x_nom: ca.SX) -> tuple[ca.SX, ca.SX]:
+                   x_nom: ca.SX, qp=None) -> tuple[ca.SX, ca.SX]:
     """The e-th enabled robot's part of the QP, solved exactly by enumerating active sets.
 
     Robot j's part has general rows and the box ``L <= x <= U`` (25) tightened by the rows
@@ -46,6 +46,10 @@ def local_solution(table: BarrierRows, e: int, A: ca.SX, b: ca.SX,
         The rows of :meth:`BarrierRows.expressions`.
     x_nom : casadi.SX, shape (n_var,)
         Nominal inputs of all enabled robots.
+    qp : callable, optional
+        ``qp(e, dim, n_rows, args) -> (found, x)`` in place of the call of
+        :func:`_local_qp` on ``args = (a, b, U, L, x0)`` (a caller that evaluates the
+        part apart from the rest of the step).
 
     Returns
     -------
@@ -71,7 +75,10 @@ def local_solution(table: BarrierRows, e: int, A: ca.SX, b: ca.SX,
         L.append(lo)
     a_rows = A[rows, v0:v0 + dim] if rows else ca.SX(0, dim)
     b_rows = b[rows] if rows else ca.SX(0, 1)
-    found, x = _local_qp(dim, len(rows))(a_rows, b_rows, ca.vertcat(*U), ca.vertcat(*L), x0)
+    args = (a_rows, b_rows, ca.vertcat(*U), ca.vertcat(*L), x0)
+    if qp is not None:
+        return qp(e, dim, len(rows), args)
+    found, x = _local_qp(dim, len(rows))(*args)
     return found, x
 
 
@@ -83,22 +90,7 @@ def _local_qp(dim: int, n_rows: int) -> ca.Function:
 
     ``(a (n_rows, dim), b (n_rows), U (dim), L (dim), x0 (dim)) -> (found, x)``.
     """
-    a_sym = ca.SX.sym("a", n_rows, dim)
-    b_sym = ca.SX.sym("b", n_rows)
-    U_sym, L_sym, x0 = ca.SX.sym("U", dim), ca.SX.sym("L", dim), ca.SX.sym("x0", dim)
-    U = [U_sym[c] for c in range(dim)]
-    L = [L_sym[c] for c in range(dim)]
-    a_rows, b_rows = [], []
-    for i in range(n_rows):
-        row = a_sym[i, :].T
-        nrm = ca.sqrt(ca.dot(row, row))
-        nrm = ca.if_else(nrm > 0, nrm, 1.0)
-        a_rows.append(row / nrm)
-        b_rows.append(b_sym[i] / nrm)
-    tol = 1e-9 * (1.0 + ca.mmax(ca.fabs(x0)))
-    box_ok = ca.SX(1)  # the tightened box is not empty
-    for c in range(dim):
-        box_ok = box_ok * (U[c] >= L[c])
+    syms, a_rows, b_rows, U, L, x0, tol, box_ok = _prepared(dim, n_rows)
     cands: list[tuple[ca.SX, ca.SX]] = []
     for size in range(min(dim, n_rows) + 1):
         for S in itertools.combinations(range(n_rows), size):
@@ -118,8 +110,43 @@ def _local_qp(dim: int, n_rows: int) -> ca.Function:
     for ok, x in reversed(cands):
         x_sel = ca.if_else(ok, x, x_sel)
         found = ca.fmax(found, ok)
-    return ca.Function(f"local_qp_{dim}_{n_rows}", [a_sym, b_sym, U_sym, L_sym, x0],
-                       [found * box_ok, x_sel])
+    return ca.Function(f"local_qp_{dim}_{n_rows}", syms, [found * box_ok, x_sel])
+
+
+@functools.cache
+def first_candidate(dim: int, n_rows: int) -> ca.Function:
+    """The first candidate of :func:`_local_qp` alone (no general row active: the point
+    clipped to the tightened box), with the same inputs: ``-> (certified, x)``.
+
+    Where ``certified`` is 1, :func:`_local_qp` gives ``found`` 1 and this ``x`` (up to the
+    sign of a zero: it selects it by adding the rejected candidates' zeros), its other
+    candidates are not needed (:mod:`heatmon_env.vector.period_kernel` skips them).
+    """
+    syms, a_rows, b_rows, U, L, x0, tol, box_ok = _prepared(dim, n_rows)
+    ok, x = _candidate((), (0,) * dim, a_rows, b_rows, U, L, x0, tol)
+    return ca.Function(f"local_qp_first_{dim}_{n_rows}", syms, [ok * box_ok, x])
+
+
+def _prepared(dim: int, n_rows: int) -> tuple:
+    """The symbols ``(a, b, U, L, x0)`` of a part, its rows normalised, the bounds as
+    lists, the tolerance and whether the tightened box is not empty."""
+    a_sym = ca.SX.sym("a", n_rows, dim)
+    b_sym = ca.SX.sym("b", n_rows)
+    U_sym, L_sym, x0 = ca.SX.sym("U", dim), ca.SX.sym("L", dim), ca.SX.sym("x0", dim)
+    U = [U_sym[c] for c in range(dim)]
+    L = [L_sym[c] for c in range(dim)]
+    a_rows, b_rows = [], []
+    for i in range(n_rows):
+        row = a_sym[i, :].T
+        nrm = ca.sqrt(ca.dot(row, row))
+        nrm = ca.if_else(nrm > 0, nrm, 1.0)
+        a_rows.append(row / nrm)
+        b_rows.append(b_sym[i] / nrm)
+    tol = 1e-9 * (1.0 + ca.mmax(ca.fabs(x0)))
+    box_ok = ca.SX(1)  # the tightened box is not empty
+    for c in range(dim):
+        box_ok = box_ok * (U[c] >= L[c])
+    return [a_sym, b_sym, U_sym, L_sym, x0], a_rows, b_rows, U, L, x0, tol, box_ok
 
 
 def _single_row(i, a_rows, b_rows, U, L, x0, tol) -> tuple[ca.SX, ca.SX]:

@@ -166,7 +166,7 @@ class SafetyFilter:
 
     # ------------------------------------------------------------------ expressions
     def _expressions(self, P: list, V: list, TH: list | None,
-                     x_nom: ca.SX, E: list | None = None) -> tuple[ca.SX, ...]:
+                     x_nom: ca.SX, E: list | None = None, qp=None) -> tuple[ca.SX, ...]:
         """Rows, barrier values, clipped nominal, its largest row violation per enabled
         robot, and the per-robot solutions."""
         A, b, h = self.table.expressions(P, V, TH, E)
@@ -176,7 +176,7 @@ class SafetyFilter:
         viol = ca.vertcat(*[ca.mmax(r[np.flatnonzero(self._row_robot == j).tolist()])
                             if np.any(self._row_robot == j) else ca.SX(-1.0)
                             for j in self.robots])
-        loc = [local_solution(self.table, e, A, b, x_nom) for e in range(len(self.robots))]
+        loc = [local_solution(self.table, e, A, b, x_nom, qp) for e in range(len(self.robots))]
         return A, b, h, x_box, viol, loc
 
     def _build(self) -> None:
@@ -218,7 +218,7 @@ class SafetyFilter:
             self._build()
         return self._local_buffered
 
-    def symbolic_filter(self, P: list, V: list, x_nom: ca.SX) -> tuple[ca.SX, ...]:
+    def symbolic_filter(self, P: list, V: list, x_nom: ca.SX, qp=None) -> tuple[ca.SX, ...]:
         """The filter as CasADi expressions, for fusing it into a whole control period
         (teams of UAVs).
 
@@ -228,6 +228,8 @@ class SafetyFilter:
             Each robot's position and velocity (3,).
         x_nom : casadi.SX
             Nominal inputs of the safety-enabled robots, flat (``n_var``).
+        qp : callable, optional
+            Stands for each robot's exact part (:func:`.exact_qp.local_solution`).
 
         Returns
         -------
@@ -244,7 +246,7 @@ class SafetyFilter:
         changed : casadi.SX
             Per enabled robot, 1 when a solved QP changed its input (an intervention).
         """
-        _, _, h, x_box, viol, loc = self._expressions(P, V, None, x_nom)
+        _, _, h, x_box, viol, loc = self._expressions(P, V, None, x_nom, qp=qp)
         solve = ca.mmax(viol) > 1e-9 if viol.numel() else ca.SX(0)
         found = ca.SX(1)
         for ok, _ in loc:

@@ -121,9 +121,13 @@ def _target_prelude(isa: str | None, vw: int, letter: str, suffix: str, simd: bo
              "#define ZERO BC(0.)",
              "#define ONE_IF(m) ((V)((I)BC(1.) & (m)))",
              "#define SEL(m, a, b) ((V)(((I)(a) & (m)) | ((I)(b) & ~(m))))",
+             # every lane of a 0/1 vector is 1 (a branch per vector of copies)
+             f"#define ALL_SET(a) hm_all_set{vw}(a)",
              "#define ABSMASK ((I)BC(0.) | 0x7fffffffffffffffLL)",
              f"#define LOAD(p) ((V)*(const {V}u*)(p))",
              f"#define STORE(p, v) (*({V}u*)(p) = (v))"]
+    lines.append(f"static inline {att}int hm_all_set{vw}({V} a) {{ int r_ = 1;"
+                 f" for (int i_ = 0; i_ < {vw}; ++i_) r_ &= a[i_] != 0.; return r_; }}")
     pd = f"_mm{suffix}_sqrt_pd" if suffix else "_mm_sqrt_pd"
     m_t = f"__m{suffix or '128'}d"
     lines.append(f"#define SQRT(a) ((V){pd}(({m_t})(a)))")
@@ -144,6 +148,7 @@ def _target_prelude(isa: str | None, vw: int, letter: str, suffix: str, simd: bo
 
 
 _UNDEF = ["#undef V", "#undef I", "#undef BC", "#undef ZERO", "#undef ONE_IF", "#undef SEL",
+          "#undef ALL_SET",
           "#undef ABSMASK", "#undef LOAD", "#undef STORE", "#undef SQRT", "#undef EXP",
           "#undef TANH", "#undef POW"]
 

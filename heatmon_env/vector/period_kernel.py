@@ -11,7 +11,12 @@ then one RK4 step of the heats (``heatmon_env.period._heat_step`` on
 ``n_sub`` heat steps on the planar positions they left, as
 :func:`heatmon_env.period.build_uav_period` composes the same two functions.
 
-Every candidate of the exact QP part is evaluated for every copy (selects, no branches):
+The physics step is split at the robots' exact QP parts (:class:`_QPSplit`): the step's
+expressions up to the parts' arguments, then per robot its first candidate alone
+(:func:`heatmon_env.safety.exact_qp.first_candidate`, the clipped point) and, only for a
+vector of copies where that candidate is not certified for every copy (one of the
+robot's rows is violated there), all its candidates; then the rest of the step on the
+parts' results. Within a vector every candidate is evaluated (selects, no branches),
 the expanded period's expressions, so positions, velocities and the safety counters are
 the per-copy compiled period's to the last bit; the heats differ from it by the vector
 ``exp``/``tanh`` only (``tests/test_period_kernel.py``).
@@ -27,7 +32,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+import casadi as ca
+
 from ..period import _heat_step, _physics_step_body, build_uav_step, reference_weights
+from ..safety.exact_qp import _local_qp, first_candidate
 from . import lanes
 
 __all__ = ["PeriodKernel", "period_kernel_body"]
@@ -38,6 +46,63 @@ __all__ = ["PeriodKernel", "period_kernel_body"]
 MAX_INSTRUCTIONS = 40_000
 SIGNATURE = "const double* restrict z, const double* restrict W, double* restrict out, long bp"
 CALL = "z, W, out, bp"
+
+
+class _QPSplit:
+    """Stands for the robots' exact QP parts in :func:`build_uav_step` (``qp``): symbols
+    for their results, and the parts' arguments recorded."""
+
+    def __init__(self) -> None:
+        self.inputs: list = []
+        self.parts: list = []  # (dim, n_rows, args)
+        self.step_inputs: list = []
+
+    def __call__(self, e: int, dim: int, n_rows: int, args: tuple) -> tuple:
+        found, x = ca.SX.sym(f"qp_found_{e}"), ca.SX.sym(f"qp_x_{e}", dim)
+        self.inputs += [found, x]
+        self.parts.append((dim, n_rows, args))
+        return found, x
+
+    def bind(self, inputs: list) -> None:
+        self.step_inputs = inputs
+
+    def functions(self, n: int, nx: int) -> tuple[ca.Function, list, list]:
+        """``(pre, full, first)``: ``pre (x (nx), w (12)) -> (the parts' varying
+        arguments)`` on the physics-step body's state, per part the function of its
+        varying arguments giving all candidates' ``(found, x)`` and the first's
+        ``(certified, x)``. Constant arguments stay constants and a repeated one is one
+        variable, so the parts simplify as where they are inlined into the step."""
+        pre_out, full, first = [], [], []
+        for dim, n_rows, args in self.parts:
+            seen: dict[int, ca.SX] = {}
+            varying = []
+            arg_syms = []
+            for arg in args:
+                arg = ca.SX(arg)
+                nz = []
+                for k in range(arg.nnz()):
+                    el = arg.nz[k]
+                    if not el.is_constant():
+                        key = el.element_hash()
+                        if key not in seen:
+                            seen[key] = ca.SX.sym(f"a{len(seen)}")
+                            varying.append(el)
+                        el = seen[key]
+                    nz.append(el)
+                arg_syms.append(ca.SX(arg.sparsity(), ca.vertcat(*nz)) if nz
+                                else ca.SX(arg.sparsity()))
+            v = ca.vertcat(*seen.values()) if seen else ca.SX(0, 1)
+            for fs, f in ((full, _local_qp(dim, n_rows)), (first, first_candidate(dim, n_rows))):
+                fs.append(ca.Function(f"qp_{f.name()}", [v],
+                                      [ca.densify(o) for o in f(*arg_syms)]))
+            pre_out += varying
+        p, v, cps, w = self.step_inputs
+        args = ca.Function("qp_args", [p, v, cps, w], [ca.vertcat(*pre_out)])
+        xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w", 12)
+        P, V = ca.reshape(xs[:3 * n], 3, n), ca.reshape(xs[3 * n:6 * n], 3, n)
+        pre = ca.Function("qp_pre", [xs, ws], [args(P, V, ca.reshape(xs[6 * n:18 * n], 12, n),
+                                                    ws)])
+        return pre, full, first
 
 
 def period_kernel_body(world) -> tuple[Callable[[int], list[str]], dict]:
@@ -52,19 +117,37 @@ def period_kernel_body(world) -> tuple[Callable[[int], list[str]], dict]:
     """
     team, m, n, n_sub, dt = world.team, world.m, world.n, world.n_sub, world.dt
     safety = world.safety if world.use_safety and world.safety.n_var > 0 else None
-    step = build_uav_step(team, dt, safety)  # SX: every candidate, the expanded period
+    split = _QPSplit() if safety is not None else None
+    step = build_uav_step(team, dt, safety, qp=split)  # SX, the QP parts apart
     body, acc = _physics_step_body(step, n, world.monitor, safety)
-    if body.n_instructions() > MAX_INSTRUCTIONS:
-        raise NotImplementedError(f"period kernel: {body.n_instructions()} instructions per"
+    nx = body.nnz_in(0)
+    pre, full, first = split.functions(n, nx) if split is not None else (None, [], [])
+    size = body.n_instructions() + sum(f.n_instructions() for f in full + first)
+    if size > MAX_INSTRUCTIONS:
+        raise NotImplementedError(f"period kernel: {size} instructions per"
                                   f" physics step (more than {MAX_INSTRUCTIONS})")
     heat = _heat_step(m, n, dt)
-    nx = body.nnz_in(0)
     n_pos = 2 * n * (2 * n_sub + 1)
     acc0 = np.concatenate([a for _, a in acc]) if acc else np.zeros(0)
     o_tail = m + 18 * n
     ind = "      "
+    # the QP parts: arguments qa (part e's from qa[a_off[e]]), results qo (found, x)
+    qp, a_off, o_off, read_qo = [], 0, 0, []
+    if pre is not None:
+        qp += ["      {", *lanes.statements(pre, [lambda q: f"x[{q}]", lambda q: f"BC(pw[{q}])"],
+                                            [lambda q: f"qa[{q}]"], ind + "  "), "      }"]
+    for f_all, f_first in zip(full, first):
+        dim = f_all.nnz_out(1)
+        rd = [lambda q, a=a_off: f"qa[{a} + {q}]"]
+        wr = [lambda q, o=o_off: f"qo[{o}]", lambda q, o=o_off: f"qo[{o + 1} + {q}]"]
+        qp += ["      {", *lanes.statements(f_first, rd, wr, ind + "  "), "      }",
+               f"      if (!ALL_SET(qo[{o_off}])) {{",  # a copy's rows violated: all candidates
+               *lanes.statements(f_all, rd, wr, ind + "  "), "      }"]
+        read_qo += [lambda q, o=o_off: f"qo[{o}]", lambda q, o=o_off: f"qo[{o + 1} + {q}]"]
+        a_off += f_all.nnz_in(0)
+        o_off += 1 + dim
     phys = lanes.statements(
-        body, [lambda q: f"x[{q}]", lambda q: f"BC(pw[{q}])"],
+        body, [lambda q: f"x[{q}]", lambda q: f"BC(pw[{q}])", *read_qo],
         [lambda q: f"xn[{q}]", lambda q: f"pos[{2 * n}*(2*k + 1) + {q}]"], ind)
     # heat step k reads instants 2k, 2k+1 (start, middle) and 2k+1, 2k+2 (middle, end)
     heats = lanes.statements(
@@ -76,6 +159,7 @@ def period_kernel_body(world) -> tuple[Callable[[int], list[str]], dict]:
     def lines(vw: int) -> list[str]:
         out = [f"  for (long e0 = 0; e0 < bp; e0 += {vw}) {{",
                f"    V x[{nx}], xn[{nx}], pos[{n_pos}], hx[{m + 1}], hn[{m + 1}];",
+               f"    V qa[{max(a_off, 1)}], qo[{max(o_off, 1)}];",
                f"    for (int i = 0; i < {18 * n}; ++i) x[i] = LOAD(z + ({m} + i)*bp + e0);"]
         out += [f"    x[{18 * n + i}] = BC({lanes.c_constant(a)});"  # fmin's start: +inf
                 for i, a in enumerate(acc0)]
@@ -83,6 +167,7 @@ def period_kernel_body(world) -> tuple[Callable[[int], list[str]], dict]:
                  " pos[2*j + 1] = x[3*j + 1]; }"),
                 f"    for (int k = 0; k < {n_sub}; ++k) {{",
                 "      const double* pw = W + 12*k;",
+                *qp,
                 "      {", *phys, "      }",
                 f"      for (int i = 0; i < {nx}; ++i) x[i] = xn[i];",
                 "    }",
