@@ -162,3 +162,30 @@ def test_generated_heat_step_is_the_numpy_definition(shape):
                                                                           order="F")
                                         for i in range(6)])) for e in range(B)])
         np.testing.assert_allclose(out, cas, rtol=1e-13, atol=1e-13, err_msg=config)
+
+
+@pytest.mark.parametrize("dim, n_rows", [(3, 1), (3, 2), (3, 3), (2, 2)])
+def test_first_candidate_certified_is_the_exact_part(dim, n_rows):
+    """Where the clipped point alone is certified, the part's exact solution (all
+    candidates) has found 1 and that point: the kernel skips the other candidates of a
+    vector of copies only then. Random rows, boxes and nominals, half of them violated."""
+    from heatmon_env.safety.exact_qp import _local_qp, first_candidate
+
+    rng = np.random.default_rng(dim * 10 + n_rows)
+    full, first = _local_qp(dim, n_rows), first_candidate(dim, n_rows)
+    hits = misses = 0
+    for _ in range(400):
+        a = rng.normal(size=(n_rows, dim))
+        x0 = rng.normal(0, 2, dim)
+        b = a @ x0 + rng.normal(0, 1, n_rows)  # about half the rows violated at x0
+        U = rng.uniform(0.5, 3, dim)
+        L = -rng.uniform(0.5, 3, dim)
+        ok, x = (np.asarray(o).ravel() for o in first(a, b, U, L, x0))
+        found, x_all = (np.asarray(o).ravel() for o in full(a, b, U, L, x0))
+        if ok[0] == 1.0:
+            hits += 1
+            assert found[0] == 1.0
+            np.testing.assert_array_equal(x, x_all)  # -0 == 0: a sign of zero only
+        else:
+            misses += 1
+    assert hits > 20 and misses > 20
