@@ -7,6 +7,7 @@ env maps the same period over its copies (:mod:`heatmon_env.vector.compiled_peri
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -91,7 +92,7 @@ def build_heat_integrator(m: int, n: int, n_sub: int, dt: float) -> ca.Function:
 
 
 def build_uav_step(team: Team, dt: float, safety: SafetyFilter | None = None,
-                   sym: type = ca.SX, qp=None) -> ca.Function:
+                   sym: type = ca.SX, qp: Callable | None = None) -> ca.Function:
     """One physics step of a team of UAVs as a CasADi function.
 
     The reference (1) from Bernstein weights, the tracker (27), the safety filter

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -27,7 +28,7 @@ __all__ = ["first_candidate", "local_solution"]
 
 
 def local_solution(table: BarrierRows, e: int, A: ca.SX, b: ca.SX,
-                   x_nom: ca.SX, qp=None) -> tuple[ca.SX, ca.SX]:
+                   x_nom: ca.SX, qp: Callable | None = None) -> tuple[ca.SX, ca.SX]:
     """The e-th enabled robot's part of the QP, solved exactly by enumerating active sets.
 
     Robot j's part has general rows and the box ``L <= x <= U`` (25) tightened by the rows

@@ -32,6 +32,7 @@ when the rows conflict even then, the team takes the input of least violation
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -166,7 +167,8 @@ class SafetyFilter:
 
     # ------------------------------------------------------------------ expressions
     def _expressions(self, P: list, V: list, TH: list | None,
-                     x_nom: ca.SX, E: list | None = None, qp=None) -> tuple[ca.SX, ...]:
+                     x_nom: ca.SX, E: list | None = None,
+                     qp: Callable | None = None) -> tuple[ca.SX, ...]:
         """Rows, barrier values, clipped nominal, its largest row violation per enabled
         robot, and the per-robot solutions."""
         A, b, h = self.table.expressions(P, V, TH, E)
@@ -218,7 +220,7 @@ class SafetyFilter:
             self._build()
         return self._local_buffered
 
-    def symbolic_filter(self, P: list, V: list, x_nom: ca.SX, qp=None) -> tuple[ca.SX, ...]:
+    def symbolic_filter(self, P: list, V: list, x_nom: ca.SX, qp: Callable | None = None) -> tuple[ca.SX, ...]:
         """The filter as CasADi expressions, for fusing it into a whole control period
         (teams of UAVs).
 

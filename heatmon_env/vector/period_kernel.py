@@ -30,9 +30,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
-
 import casadi as ca
+import numpy as np
 
 from ..period import _heat_step, _physics_step_body, build_uav_step, reference_weights
 from ..safety.exact_qp import _local_qp, first_candidate
