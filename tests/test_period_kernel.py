@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import platform
 
 import numpy as np
 import pytest
@@ -17,7 +18,9 @@ from heatmon_env.vector import compiled_period as cp_mod
 from heatmon_env.vector.period_kernel import PeriodKernel
 
 CC = find_compiler()
-pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
+pytestmark = [pytest.mark.skipif(CC is None, reason="no C compiler"),
+              pytest.mark.skipif(platform.machine() not in cp_mod.X86_64,
+                                 reason="the period kernel is generated for x86-64 only")]
 
 
 def _random_inputs(venv: BatchHeatMonitoringEnv, rng: np.random.Generator) -> np.ndarray:
@@ -48,15 +51,23 @@ def test_kernel_is_the_per_copy_period(config):
     mapped = cp_mod.MappedPeriod(fn, w.B)
     kern = w._mapped
     z = _random_inputs(venv, np.random.default_rng(1))
-    kern.z[:] = z
     mapped.z[:] = z
-    kern()
     mapped()
     m = w.m
-    np.testing.assert_array_equal(kern.out[:, m + 1:], mapped.out[:, m + 1:])
-    np.testing.assert_allclose(kern.out[:, :m + 1], mapped.out[:, :m + 1], rtol=1e-13,
-                               atol=1e-13)
-    assert kern.library.isa in ("avx512f", "avx2", "base")
+    lib = kern.library
+    best = lib.isa_index
+    assert lib.isa == (lanes.TARGETS[best][0] or "base")
+    try:  # every vector width this CPU runs (the widest first), not only the one chosen
+        for lib.isa_index in range(best, len(lanes.TARGETS)):
+            kern.z[:] = z
+            kern.out[:] = np.nan
+            kern()
+            np.testing.assert_array_equal(kern.out[:, m + 1:], mapped.out[:, m + 1:],
+                                          err_msg=lanes.TARGETS[lib.isa_index][0] or "base")
+            np.testing.assert_allclose(kern.out[:, :m + 1], mapped.out[:, :m + 1],
+                                       rtol=1e-13, atol=1e-13)
+    finally:
+        lib.isa_index = best
 
 
 def test_scalar_math_kernel_is_bit_equal():

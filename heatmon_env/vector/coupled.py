@@ -70,7 +70,9 @@ class CoupledFallback:
 
     def _solve(self, a: F, b: F, x_nom: F, box: F) -> F | None:
         """``min ||x - x_nom||^2  s.t.  a x <= b, |x| <= box``; None when infeasible."""
-        b = np.where(np.isfinite(b), b, 1e30)  # rows not in play: never binding
+        if np.isnan(b).any() or (b == -np.inf).any():
+            return None  # a row no point satisfies: infeasible, as the world's OSQP finds
+        b = np.where(b == np.inf, 1e30, b)  # rows not in play: never binding
         keep = b < np.abs(a) @ box  # rows that cannot bind inside the box change nothing
         a, b = a[keep], b[keep]
         if not keep.any():
