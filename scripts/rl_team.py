@@ -11,6 +11,7 @@ every episode. The ``team`` preset (``agents/rl/presets.py``) mixes M = 5, 7, 9 
 Usage::
 
     python scripts/rl_team.py --out models/ppo_team3
+    python scripts/rl_team.py --policy set --cpu-limit 1050 --out models/ppo_team_set
 
 The run repeats from its file: ``heatmon train --from models/ppo_team3/train_config.json
 --out NEW`` (with ``--timesteps`` set to the file's ``timesteps_updated`` when the CPU
@@ -42,9 +43,25 @@ def team_map(m: int = 5) -> dict[str, Any]:
     return base
 
 
+def team_settings(out: str, seed: int = 0, timesteps: int = 20_000_000,
+                  cpu_limit: float | None = None, policy: str | None = None) -> dict[str, Any]:
+    """The TrainConfig settings of a team run: the ``team`` preset, optionally another
+    CPU budget and network (``"mlp"`` or ``"set"``)."""
+    from agents.rl.presets import PRESETS
+
+    preset = json.loads(json.dumps(PRESETS["team"]))  # a deep copy
+    if cpu_limit is not None:
+        preset["family"]["cpu_limit"] = float(cpu_limit)
+    if policy is not None:
+        if policy not in ("mlp", "set"):
+            raise ValueError(f"policy: must be 'mlp' or 'set', got {policy!r}")
+        preset["policy"] = policy
+    return {**preset, "config": team_map(), "timesteps": int(timesteps), "seed": int(seed),
+            "out": out, "references": None, "progress_bar": False}
+
+
 def main(argv: list[str] | None = None) -> int:
     from agents.rl.config import make_config
-    from agents.rl.presets import PRESETS
     from agents.rl.train import train_from_config
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -54,12 +71,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="decisions (all slots); the CPU budget usually stops it first")
     ap.add_argument("--cpu-limit", type=float, default=None,
                     help="CPU budget [s] (default: the preset's 1800)")
+    ap.add_argument("--policy", choices=("mlp", "set"), default=None,
+                    help="the network (default: the preset's sorted MLP; 'set': the set"
+                         " network of agents.rl.set_policy, POIs and teammates as sets)")
     args = ap.parse_args(argv)
-    settings = {**PRESETS["team"], "config": team_map(), "timesteps": args.timesteps,
-                "seed": args.seed, "out": args.out, "references": None,
-                "progress_bar": False}
-    if args.cpu_limit is not None:
-        settings["family"] = {**settings["family"], "cpu_limit": args.cpu_limit}
+    settings = team_settings(out=args.out, seed=args.seed, timesteps=args.timesteps,
+                             cpu_limit=args.cpu_limit, policy=args.policy)
     stopped: list[int] = []  # Ctrl-C / SIGTERM: end learning there, save as at the end
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda num, _frame: stopped.append(num))

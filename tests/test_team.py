@@ -69,6 +69,24 @@ def test_family_training_takes_extra_scenarios_and_selects_on_them(tmp_path, mon
               family={"eval_duration": float("nan")})
 
 
+def test_team_settings_swap_only_the_network(monkeypatch):
+    monkeypatch.syspath_prepend(str(SCRIPTS))
+    import rl_team
+
+    from agents.rl.config import make_config
+    from agents.rl.presets import PRESETS
+
+    mlp = make_config(**rl_team.team_settings("team_mlp"))
+    net = make_config(**rl_team.team_settings("team_set", policy="set", cpu_limit=1050))
+    assert (mlp.policy, net.policy) == ("mlp", "set")
+    assert net.family.cpu_limit == 1050.0 and mlp.family.cpu_limit == 1800.0
+    assert (net.batch_size, net.family.n_epochs) == (512, 10)  # the team preset's rate
+    assert net.family.extra == mlp.family.extra == ["three_uav_kd1", "three_uav_kd0"]
+    assert PRESETS["team"]["policy"] == "mlp"  # the preset itself is not changed
+    with pytest.raises(ValueError, match="policy: must be 'mlp' or 'set', got 'cnn'"):
+        rl_team.team_settings("x", policy="cnn")
+
+
 def _row(group, scenario, policy, cost, duration):
     return {"group": group, "scenario": scenario, "policy": policy, "horizon": None,
             "duration": duration, "heat_cost": cost, "T_f": 5.0, "T_n": 0.3, "T_o": 0.4,
