@@ -12,21 +12,22 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-TEAM = ROOT / "models" / "ppo_team3"
+TEAMS = (ROOT / "models" / "ppo_team3", ROOT / "models" / "ppo_team_set")  # MLP, set network
 SCRIPTS = ROOT / "scripts"
 
 
-def test_shipped_team_deploys_on_three_uav_kd1_each_uav_on_its_own_view():
+@pytest.mark.parametrize("team", TEAMS, ids=lambda p: p.name)
+def test_shipped_team_deploys_on_three_uav_kd1_each_uav_on_its_own_view(team):
     pytest.importorskip("stable_baselines3")
     from agents.learned import LearnedPolicy
     from heatmon_env import parallel_env
 
-    cfg = json.loads((TEAM / "train_config.json").read_text())
+    cfg = json.loads((team / "train_config.json").read_text())
     assert cfg["set_layout"]["n_max"] == 3 and cfg["set_layout"]["m_max"] >= 5
     assert cfg["family_extra"] == ["three_uav_kd1", "three_uav_kd0"]
     env = parallel_env("three_uav_kd1", action_mode="velocity", duration=1.0)
     obs, infos = env.reset(seed=0)
-    shared = LearnedPolicy(TEAM)  # one load (a few seconds); one copy per UAV
+    shared = LearnedPolicy(team)  # one load (a few seconds); one copy per UAV
     pols = {ag: copy.deepcopy(shared) for ag in env.possible_agents}
     for ag, pol in pols.items():
         pol.reset(env, ag)
