@@ -1,5 +1,8 @@
-"""Train the learned three-UAV team (``models/ppo_team3``): one policy shared by the three
-UAVs, each acting on its own observation (POIs and teammates as tokens).
+"""Train the learned three-UAV team (``models/ppo_team_set``, ``models/ppo_team3``).
+
+One policy shared by the three UAVs, each acting on its own observation (POIs and
+teammates as tokens): the set network (``--policy set``, ``models/ppo_team_set``) or the
+preset's sorted MLP (``models/ppo_team3``).
 
 The training scenario is the campaign map (``campaign_scenario``: 6 m x 6 m, POIs uniform
 in [1, 5]^2, xi_0 uniform in [0, 10], K_d = 1, rho = 0.4 m) with the three V-C robots
