@@ -311,13 +311,15 @@ def _rows(db: Path, what: str = "COUNT(*)") -> int:
 
 def _campaign(tmp_path: Path, *executor: str) -> tuple[subprocess.Popen, Path, list[int]]:
     """A campaign of short runs in a subprocess, once each of its two workers has stored a
-    run (so both are set up); with its worker processes."""
+    run (so both are set up); with its worker processes. Run by run (``--batch 1``): a
+    batched group stores its runs together, and 40 batched runs end before a signal."""
     cfg, out = tmp_path / "c.yaml", tmp_path / "o"
     cfg.write_text(yaml.safe_dump({"name": "orphans", "scenario": SCENARIO,
                                    "controllers": ["ptf"], "M": [3], "replicates": 40,
                                    "duration": 20.0, "base_seed": 1}))
     proc = subprocess.Popen([*HEATMON, "campaign", "--config", str(cfg), "--out", str(out),
-                             *executor, "--no-progress", "--no-analyze"], env=_env(),
+                             "--batch", "1", *executor, "--no-progress", "--no-analyze"],
+                            env=_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait(lambda: _rows(out / "results.sqlite", "COUNT(DISTINCT pid)") >= 2, 120,
           "a stored run of each worker", proc)
